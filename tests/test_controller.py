@@ -1,0 +1,151 @@
+"""VirtualFixtureController as a System: ports, one tick, hold latch, closed loop."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+
+from vf_drake import (
+    FixtureError,
+    MoveAlongLine,
+    Status,
+    TickReport,
+    VirtualFixtureController,
+)
+from vf_drake.controller import STATUS_FIELDS
+
+from mixed_arm import Q0
+
+H = 1e-3
+PUSH = np.r_[0, 0, 0, 0.004, 0.001, 0]  # 4 mm/s along the line, 1 mm/s across it
+
+
+@pytest.fixture
+def line(tip, tip_kinematics):
+    return MoveAlongLine("line", tip, ([*tip_kinematics.p_WF], [1.0, 0.0, 0.0]))
+
+
+def _controller(arm, line):
+    return VirtualFixtureController(arm, [line], control_period=H)
+
+
+def _fixed(controller, q, user, valid=None):
+    context = controller.CreateDefaultContext()
+    controller.get_input_port(0).FixValue(context, np.r_[q, np.zeros(7)])
+    controller.GetInputPort("user_input").FixValue(context, user)
+    if valid is not None:
+        controller.GetInputPort("user_input_valid").FixValue(context, [valid])
+    return context
+
+
+def test_ports_are_declared_and_documented(arm, line):
+    c = _controller(arm, line)
+    inputs = [c.get_input_port(i).get_name() for i in range(c.num_input_ports())]
+    outputs = [c.get_output_port(i).get_name() for i in range(c.num_output_ports())]
+    assert inputs == ["robot_state", "user_input", "user_input_valid", "relax", "phase"]
+    assert set(outputs) == {
+        "joint_state_command",
+        "joint_position_command",
+        "status",
+        "fixture_errors",
+        "goal_errors",
+        "status_report",
+    }
+    for name in inputs + outputs:
+        assert f"- {name}" in VirtualFixtureController.__doc__
+    assert c.GetOutputPort("status").size() == len(STATUS_FIELDS)
+    assert c.GetOutputPort("fixture_errors").size() == 1
+    assert c.fixture_names() == ["line"]
+
+
+def test_outputs_have_no_direct_feedthrough(arm, line):
+    c = _controller(arm, line)
+    for i in range(c.num_input_ports()):
+        for j in range(c.num_output_ports()):
+            assert not c.HasDirectFeedthrough(i, j)
+
+
+def test_one_tick_commands_q_plus_dq_within_the_bound(arm, line, tip_kinematics):
+    c = _controller(arm, line)
+    context = _fixed(c, Q0, PUSH)
+    simulator = Simulator(c, context)
+    simulator.AdvanceTo(0.5 * H)  # initialization + the tick at t = 0
+    q_cmd = c.GetOutputPort("joint_position_command").Eval(context)
+    qv_cmd = c.GetOutputPort("joint_state_command").Eval(context)
+    dq = q_cmd - Q0
+    np.testing.assert_allclose(qv_cmd[7:], dq / H)
+    assert np.linalg.norm(dq) > 0
+    motion = tip_kinematics.J_WF @ dq
+    assert motion[3] == pytest.approx(PUSH[3] * H, rel=0.02)  # along the line
+    assert abs(motion[4]) <= 1e-4  # across: within ε
+    status = c.GetOutputPort("status").Eval(context)
+    assert status[0] == Status.OK and status[2] > 0 and status[3] > 0
+    report = c.GetOutputPort("status_report").Eval(context)
+    assert isinstance(report, TickReport) and report.status == Status.OK
+    assert c.GetOutputPort("fixture_errors").Eval(context)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
+    c = _controller(arm, line)
+    context = _fixed(c, Q0, PUSH, valid=0.0)
+    simulator = Simulator(c, context)
+    simulator.AdvanceTo(0.5 * H)
+    np.testing.assert_array_equal(c.GetOutputPort("joint_position_command").Eval(context), Q0)
+    assert c.GetOutputPort("status").Eval(context)[0] == Status.INPUT_INVALID
+    report = c.GetOutputPort("status_report").Eval(context)
+    assert report.status == Status.INPUT_INVALID and "stale" in report.message
+    # The robot is pushed while holding: the command stays latched.
+    c.get_input_port(0).FixValue(context, np.r_[Q0 + 0.01, np.zeros(7)])
+    simulator.AdvanceTo(5.5 * H)
+    np.testing.assert_array_equal(c.GetOutputPort("joint_position_command").Eval(context), Q0)
+    np.testing.assert_array_equal(c.GetOutputPort("joint_state_command").Eval(context)[7:], 0)
+    # The input returns: motion resumes from the measured position.
+    c.GetInputPort("user_input_valid").FixValue(context, [1.0])
+    simulator.AdvanceTo(6.5 * H)
+    q_cmd = c.GetOutputPort("joint_position_command").Eval(context)
+    assert c.GetOutputPort("status").Eval(context)[0] == Status.OK
+    assert 0 < np.max(np.abs(q_cmd - (Q0 + 0.01))) < 0.01
+
+
+def _closed_loop(arm, line, user, duration):
+    """The controller driving a kinematic robot (a zero-order hold of its own command)."""
+    builder = DiagramBuilder()
+    c = builder.AddSystem(_controller(arm, line))
+    robot = builder.AddSystem(ZeroOrderHold(H, 14))
+    source = builder.AddSystem(ConstantVectorSource(user))
+    builder.Connect(c.GetOutputPort("joint_state_command"), robot.get_input_port())
+    builder.Connect(robot.get_output_port(), c.get_input_port(0))
+    builder.Connect(source.get_output_port(), c.GetInputPort("user_input"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    robot.SetVectorState(robot.GetMyMutableContextFromRoot(context), np.r_[Q0, np.zeros(7)])
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(duration)
+    q = robot.GetMyContextFromRoot(context).get_discrete_state_vector().value()[:7]
+    return c, c.problem.FrameKinematics(q, "tip")
+
+
+def test_closed_loop_follows_the_line_and_stays_within_tolerance(arm, line, tip_kinematics):
+    _, k = _closed_loop(arm, line, PUSH, 0.3)
+    travelled = k.p_WF[0] - tip_kinematics.p_WF[0]
+    assert travelled == pytest.approx(PUSH[3] * 0.3, rel=0.05)
+    assert line.error(k) <= line.tolerance
+
+
+def test_closed_loop_absorbs_a_disturbance(arm, tip, tip_kinematics):
+    off = MoveAlongLine("line", tip, ([*(tip_kinematics.p_WF + [0, 0.002, 0])], [1.0, 0, 0]))
+    _, k = _closed_loop(arm, off, np.zeros(6), 0.4)
+    assert off.error(k) < 1e-6  # 2 mm off at 10 mm/s correction: back within 0.2 s
+
+
+def test_bad_control_period_is_refused(arm, line):
+    with pytest.raises(FixtureError, match="control_period must be finite and > 0 s"):
+        VirtualFixtureController(arm, [line], control_period=-1e-3)
+
+
+def test_non_finite_initial_state_is_refused(arm, line):
+    c = _controller(arm, line)
+    context = _fixed(c, np.full(7, np.nan), np.zeros(6))
+    with pytest.raises(FixtureError, match="initial robot state is not finite"):
+        Simulator(c, context).Initialize()

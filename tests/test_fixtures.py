@@ -1,0 +1,283 @@
+"""Contract tests looped over every fixture and representation, on the mixed arm.
+
+Each case builds a fixture whose target sits at a chosen signed offset from the tip at Q0, so
+the same code can start inside the fixture (offset < ε) or outside it (offset ≫ ε).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RotationMatrix
+
+from vf_drake import (
+    FixtureError,
+    FollowInput,
+    Line,
+    MaintainDirection,
+    MoveAlongLine,
+    RotateAroundLine,
+    Status,
+    StayAbovePlane,
+    StayOnPoint,
+    VirtualFixtureProblem,
+)
+from vf_drake.polyhedra import facets_for
+
+from mixed_arm import Q0
+
+H = 1e-3  # control period (s)
+EPS_P = 1e-4  # 0.1 mm
+EPS_R = math.radians(0.2)
+
+
+def rotate(v, axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return RotationMatrix(AngleAxis(angle, axis)).matrix() @ v
+
+
+def perpendicular(v):
+    w = np.cross(v, [0.3, 0.5, 0.8])
+    return w / np.linalg.norm(w)
+
+
+# Each builder: (tip frame, tip kinematics, offset, **kw) -> fixture whose error is ~offset.
+def stay_on_point(frame, k, offset, **kw):
+    return StayOnPoint(
+        "vf1", frame, k.p_WF + offset * perpendicular(k.axis_W), tolerance=EPS_P, **kw
+    )
+
+
+def maintain_direction(frame, k, offset, **kw):
+    direction = rotate(k.axis_W, perpendicular(k.axis_W), offset)
+    return MaintainDirection("vf2", frame, direction, tolerance=EPS_R, **kw)
+
+
+LINE_DIRECTION = np.array([0.6, -0.8, 0.0])
+
+
+def move_along_line(frame, k, offset, **kw):
+    away = np.cross(LINE_DIRECTION, [0, 0, 1.0])
+    line = Line(k.p_WF + offset * away, LINE_DIRECTION)
+    return MoveAlongLine("vf3", frame, line, tolerance=EPS_P, **kw)
+
+
+def rotate_around_line(frame, k, offset, *, angle=math.pi / 2, **kw):
+    # d̂ at angle (γ − offset) from l̂, so that φ = ∠(l̂, d̂) − γ = −offset.
+    d = rotate(k.axis_W, perpendicular(k.axis_W), angle - offset)
+    return RotateAroundLine("vf4", frame, d, angle=angle, tolerance=EPS_R, **kw)
+
+
+def stay_above_plane(frame, k, offset, **kw):
+    normal = np.array([0.0, 0.6, 0.8])
+    # offset > 0 puts the tip below the plane by that much (outside); offset ≤ 0 above it.
+    return StayAbovePlane("vf5", frame, k.p_WF + offset * normal, normal, **kw)
+
+
+def on_plane(frame, k, offset, **kw):
+    normal = np.array([0.0, 0.6, 0.8])
+    point = k.p_WF - (0.5 * EPS_P - offset) * normal
+    return StayAbovePlane("vf5_on", frame, point, normal, on_plane_tolerance=EPS_P, **kw)
+
+
+# (id, builder, kwargs, inside offset, outside offset, tolerance)
+CASES = [
+    ("vf1-exact", stay_on_point, {}, 0.5 * EPS_P, 20 * EPS_P, EPS_P),
+    ("vf1-poly", stay_on_point, {"representation": "polyhedral"}, 0.5 * EPS_P, 20 * EPS_P, EPS_P),
+    ("vf2-exact", maintain_direction, {}, 0.5 * EPS_R, 20 * EPS_R, EPS_R),
+    (
+        "vf2-poly",
+        maintain_direction,
+        {"representation": "polyhedral"},
+        0.5 * EPS_R,
+        20 * EPS_R,
+        EPS_R,
+    ),
+    (
+        "vf2-paper",
+        maintain_direction,
+        {"representation": "polyhedral", "hold_roll": True},
+        0.5 * EPS_R,
+        20 * EPS_R,
+        EPS_R,
+    ),
+    ("vf3-exact", move_along_line, {}, 0.5 * EPS_P, 20 * EPS_P, EPS_P),
+    (
+        "vf3-poly",
+        move_along_line,
+        {"representation": "polyhedral"},
+        0.5 * EPS_P,
+        20 * EPS_P,
+        EPS_P,
+    ),
+    ("vf4", rotate_around_line, {}, 0.5 * EPS_R, 20 * EPS_R, EPS_R),
+    (
+        "vf4-cone15",
+        rotate_around_line,
+        {"angle": math.radians(15)},
+        0.5 * EPS_R,
+        20 * EPS_R,
+        EPS_R,
+    ),
+    (
+        "vf4-paper",
+        rotate_around_line,
+        {"representation": "polyhedral", "hold_roll": True},
+        0.5 * EPS_R,
+        20 * EPS_R,
+        EPS_R,
+    ),
+    ("vf5", stay_above_plane, {}, -0.5 * EPS_P, 20 * EPS_P, 0.0),
+    ("vf5-on-plane", on_plane, {}, 0.0, 20 * EPS_P, EPS_P),
+]
+IDS = [c[0] for c in CASES]
+
+
+def random_inputs(seed, count=4, speed=0.004, angular=0.05):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        V = np.concatenate((rng.normal(size=3), rng.normal(size=3)))
+        V[:3] *= angular / np.linalg.norm(V[:3])
+        V[3:] *= speed / np.linalg.norm(V[3:])
+        yield V
+
+
+def bounded_error_after(fixture, problem, q, dq):
+    """The bounded error vector e = C Δq + d of the tick's linearisation."""
+    k = problem.FrameKinematics(q, fixture.frame.name)
+    rows = fixture.compute_rows(k, np.zeros(6), H)
+    return rows.bound_matrix @ dq + rows.bound_offset
+
+
+def assert_inside(fixture, e, tol=1e-6):
+    if fixture.bound_kind == "interval":
+        lo, hi = fixture.interval()
+        assert np.all(e >= lo - tol) and np.all(e <= hi + tol), (e, lo, hi)
+    elif fixture.representation == "exact" or fixture.bound_dimension == 1:
+        assert np.linalg.norm(e) <= fixture.tolerance + tol, (np.linalg.norm(e), fixture.tolerance)
+    else:
+        F = facets_for(fixture.bound_dimension, fixture.facets)
+        assert np.max(F @ e) <= fixture.tolerance + tol, (np.max(F @ e), fixture.tolerance)
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_bound_holds_after_one_tick_from_inside(arm, tip, tip_kinematics, case):
+    _, build, kw, inside, _, _ = case
+    fixture = build(tip, tip_kinematics, inside, **kw)
+    problem = VirtualFixtureProblem(arm, [fixture, FollowInput("user", tip, weight=0.01)])
+    for V in random_inputs(1):
+        result = problem.Solve(Q0, V, H)
+        assert result.report.status == Status.OK, result.report.message
+        e = bounded_error_after(fixture, problem, Q0, result.report.dq)
+        assert_inside(fixture, e)
+        # The true (nonlinear) error after the step is within ε up to second order.
+        k_after = problem.FrameKinematics(Q0 + result.report.dq, "tip")
+        assert fixture.violation(fixture.error(k_after)) < 1e-6
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_error_never_grows_from_outside_and_is_absorbed(arm, tip, tip_kinematics, case):
+    _, build, kw, _, outside, tolerance = case
+    fixture = build(tip, tip_kinematics, outside, **kw)
+    problem = VirtualFixtureProblem(arm, [fixture])
+    q = Q0.copy()
+    start = fixture.violation(fixture.error(problem.FrameKinematics(q, "tip")))
+    assert start > 10 * max(tolerance, 1e-5)
+    previous = start
+    for V in random_inputs(2, count=400):
+        result = problem.Solve(q, V, H)
+        assert result.report.status == Status.OK, result.report.message
+        q = q + result.report.dq
+        now = fixture.violation(fixture.error(problem.FrameKinematics(q, "tip")))
+        assert now <= previous + 1e-8  # the bound: never further out
+        previous = now
+    assert previous == pytest.approx(0.0, abs=1e-7)  # the objective brought it back
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_strict_fixture_out_of_reach_holds_and_names_itself(arm, tip, tip_kinematics, case):
+    _, build, kw, _, outside, _ = case
+    fixture = build(tip, tip_kinematics, 50 * outside, recovery="strict", **kw)
+    problem = VirtualFixtureProblem(arm, [fixture])
+    result = problem.Solve(Q0, np.zeros(6), H)
+    assert result.report.status == Status.INFEASIBLE
+    assert result.report.fixtures == (fixture.name,)
+    np.testing.assert_array_equal(result.report.dq, 0.0)
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_strict_fixture_just_outside_is_absorbed_in_one_tick(arm, tip, tip_kinematics, case):
+    _, build, kw, _inside, _, tolerance = case
+    just_outside = 1.3 * tolerance if tolerance > 0 else 0.5 * EPS_P
+    fixture = build(tip, tip_kinematics, just_outside, recovery="strict", **kw)
+    fixture.correction_speed = 10.0  # let the objective ask for the whole way back
+    problem = VirtualFixtureProblem(arm, [fixture])
+    result = problem.Solve(Q0, np.zeros(6), H)
+    assert result.report.status == Status.OK, result.report.message
+    assert_inside(fixture, bounded_error_after(fixture, problem, Q0, result.report.dq))
+
+
+def _free_motion(fixture, k, tip_motion):
+    """The component of the tip's motion J Δq along the fixture's free direction."""
+    if isinstance(fixture, MoveAlongLine):
+        return tip_motion[3:] @ fixture.line.direction_W
+    if isinstance(fixture, RotateAroundLine):
+        return tip_motion[:3] @ fixture.direction_W
+    if isinstance(fixture, MaintainDirection):
+        return tip_motion[:3] @ k.axis_W
+    if isinstance(fixture, StayAbovePlane):
+        return tip_motion[3:] @ perpendicular(fixture.normal_W)
+    return tip_motion[:3] @ perpendicular(k.axis_W)  # StayOnPoint: rotations are free
+
+
+def _free_input(fixture, k, magnitude):
+    V = np.zeros(6)
+    if isinstance(fixture, MoveAlongLine):
+        V[3:] = magnitude * fixture.line.direction_W
+    elif isinstance(fixture, RotateAroundLine):
+        V[:3] = 20 * magnitude * fixture.direction_W
+    elif isinstance(fixture, MaintainDirection):
+        V[:3] = 20 * magnitude * k.axis_W
+    elif isinstance(fixture, StayAbovePlane):
+        V[3:] = magnitude * perpendicular(fixture.normal_W)
+    else:
+        V[:3] = 20 * magnitude * perpendicular(k.axis_W)
+    return V
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if "paper" not in c[0]], ids=lambda c: c[0])
+def test_motion_along_free_directions_is_proportional_to_input(arm, tip, tip_kinematics, case):
+    _, build, kw, _, _, _ = case
+    fixture = build(tip, tip_kinematics, 0.0, **kw)
+    extra = [FollowInput("rotate", tip, components="rotation")]
+    problem = VirtualFixtureProblem(
+        arm, [fixture, *extra] if isinstance(fixture, StayOnPoint) else [fixture]
+    )
+    k = tip_kinematics
+    moved = []
+    for magnitude in (0.002, 0.004):
+        V = _free_input(fixture, k, magnitude)
+        result = problem.Solve(Q0, V, H)
+        assert result.report.status == Status.OK
+        moved.append(_free_motion(fixture, k, k.J_WF @ result.report.dq))
+        expected = _free_motion(fixture, k, V * H)
+        assert moved[-1] == pytest.approx(expected, rel=0.02)
+    assert moved[1] == pytest.approx(2 * moved[0], rel=0.01)
+
+
+def test_fixture_parameters_are_validated(tip):
+    with pytest.raises(FixtureError, match="tolerance must be ≥ 0"):
+        StayOnPoint("p", tip, [0, 0, 0], tolerance=-1)
+    with pytest.raises(FixtureError, match="representation must be 'exact' or 'polyhedral'"):
+        StayOnPoint("p", tip, [0, 0, 0], representation="cubes")
+    with pytest.raises(FixtureError, match=r"point_W must be 3 finite numbers"):
+        StayOnPoint("p", tip, [0, np.nan, 0])
+    with pytest.raises(FixtureError, match=r"angle must be in \(0, π\)"):
+        RotateAroundLine("c", tip, [0, 0, 1], angle=0.0)
+    with pytest.raises(FixtureError, match="direction_W must be a finite, non-zero vector"):
+        MaintainDirection("d", tip, [0, 0, 0])
+    with pytest.raises(FixtureError, match="weight must be > 0"):
+        StayOnPoint("p", tip, [0, 0, 0], weight=0)
+    with pytest.raises(FixtureError, match="recovery must be 'approach' or 'strict'"):
+        StayOnPoint("p", tip, [0, 0, 0], recovery="sometimes")

@@ -1,0 +1,85 @@
+"""TaskFrame kinematics: pose, axis and Jacobian against finite differences."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from vf_drake import FixtureError, ModelError, TaskFrame, TaskFrameEvaluator
+
+from mixed_arm import Q0
+
+FRAMES = [
+    TaskFrame("tip", "tool"),
+    TaskFrame(
+        "offset",
+        "link5",
+        RigidTransform(RollPitchYaw(0.3, -0.2, 0.5), [0.03, -0.02, 0.07]),
+        axis_F=(1.0, 1.0, 0.0),
+    ),
+    TaskFrame("body_frame", "link3", axis_F=(0.0, 1.0, 0.0)),
+]
+
+
+def _kinematics(plant, frame, q):
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    return TaskFrameEvaluator(plant, frame).Calc(context)
+
+
+@pytest.mark.parametrize("frame", FRAMES, ids=lambda f: f.name)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_jacobian_matches_finite_differences(arm, frame, seed):
+    rng = np.random.default_rng(seed)
+    q = Q0 + rng.uniform(-0.3, 0.3, 7) * np.array([1, 0.1, 1, 1, 0.1, 1, 1])
+    k = _kinematics(arm, frame, q)
+    step = 1e-6
+    for j in range(7):
+        dq = np.zeros(7)
+        dq[j] = step
+        plus = _kinematics(arm, frame, q + dq)
+        minus = _kinematics(arm, frame, q - dq)
+        v_fd = (plus.p_WF - minus.p_WF) / (2 * step)
+        np.testing.assert_allclose(k.J_WF[3:, j], v_fd, atol=1e-7)
+        # The angular rows: dR/dq_j = [ω_j]× R.
+        dR = (plus.R_WF - minus.R_WF) / (2 * step)
+        W = dR @ k.R_WF.T
+        omega_fd = np.array([W[2, 1], W[0, 2], W[1, 0]])
+        np.testing.assert_allclose(k.J_WF[:3, j], omega_fd, atol=1e-7)
+        axis_fd = (plus.axis_W - minus.axis_W) / (2 * step)
+        np.testing.assert_allclose(np.cross(k.J_WF[:3, j], k.axis_W), axis_fd, atol=1e-7)
+
+
+def test_prismatic_and_revolute_columns_differ_in_kind(arm):
+    k = _kinematics(arm, FRAMES[0], Q0)
+    # Prismatic joints (j2, j5) do not rotate the frame; revolute ones do.
+    np.testing.assert_allclose(k.J_WF[:3, [1, 4]], 0.0, atol=1e-12)
+    assert np.all(np.linalg.norm(k.J_WF[:3, [0, 2, 3, 5, 6]], axis=0) > 0.99)
+
+
+def test_axis_is_unit_and_expressed_in_world(arm):
+    frame = FRAMES[1]
+    k = _kinematics(arm, frame, Q0)
+    assert np.isclose(np.linalg.norm(k.axis_W), 1.0)
+    np.testing.assert_allclose(k.axis_W, k.R_WF @ np.array([1, 1, 0]) / np.sqrt(2), atol=1e-12)
+
+
+def test_offset_pose_composes_with_parent_frame(arm):
+    X_PF = RigidTransform([0.0, 0.0, 0.05])
+    base = _kinematics(arm, TaskFrame("a", "tool"), Q0)
+    moved = _kinematics(arm, TaskFrame("b", "tool", X_PF), Q0)
+    np.testing.assert_allclose(moved.p_WF, base.p_WF + 0.05 * base.R_WF[:, 2], atol=1e-12)
+
+
+def test_unknown_frame_lists_valid_choices(arm):
+    with pytest.raises(ModelError, match=r"no body or frame named 'nope'.*'tool'"):
+        TaskFrameEvaluator(arm, TaskFrame("x", "nope"))
+
+
+def test_unknown_model_instance_is_named(arm):
+    with pytest.raises(ModelError, match=r"no model instance 'ghost'.*'mixed_arm'"):
+        TaskFrameEvaluator(arm, TaskFrame("x", "tool", model_instance="ghost"))
+
+
+def test_zero_axis_is_refused():
+    with pytest.raises(FixtureError, match="axis_F must be a finite, non-zero vector"):
+        TaskFrame("x", "tool", axis_F=(0.0, 0.0, 0.0))

@@ -1,0 +1,162 @@
+"""FixtureProgram: built once, updated in place, named bindings, solver choice, checks."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vf_drake import (
+    FixtureProgram,
+    FollowInput,
+    JointLimits,
+    MoveAlongLine,
+    SolverError,
+    Status,
+    StayOnPoint,
+    VirtualFixtureProblem,
+)
+from vf_drake.fixtures import FixtureRows
+from vf_drake.program import SOLVERS
+
+from mixed_arm import Q0
+
+H = 1e-3
+
+
+def _point(tip, k, **kw):
+    return StayOnPoint("pivot", tip, k.p_WF, **kw)
+
+
+def test_every_binding_names_its_fixture(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics)])
+    prog = problem.programs[0].prog
+    descriptions = [b.evaluator().get_description() for b in prog.GetAllCosts()]
+    descriptions += [b.evaluator().get_description() for b in prog.GetAllConstraints()]
+    assert "pivot: objective" in descriptions
+    assert "pivot: cone bound" in descriptions
+    assert "joint_limits: position and rate bounds" in descriptions
+    assert "joint_regularization: ‖W_q Δq‖²" in descriptions
+
+
+def test_program_is_built_once_and_only_updated(arm, tip, tip_kinematics):
+    turn = FollowInput("turn", tip, components="rotation")
+    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics), turn])
+    program = problem.programs[0]
+    cone = program.prog.lorentz_cone_constraints()[0].evaluator()
+    counts = (program.prog.num_vars(), len(program.prog.GetAllConstraints()))
+    q = Q0.copy()
+    problem.Solve(q, np.zeros(6), H)
+    A_first = cone.A().toarray()
+    for _ in range(20):
+        q = q + problem.Solve(q, np.array([0, 0, 0.5, 0, 0, 0]), H).report.dq
+    assert (program.prog.num_vars(), len(program.prog.GetAllConstraints())) == counts
+    # The same binding now holds the new configuration's Jacobian rows.
+    assert program.prog.lorentz_cone_constraints()[0].evaluator().A().shape == A_first.shape
+    assert not np.allclose(cone.A().toarray(), A_first)
+
+
+def test_polyhedral_bounds_count_rows_like_the_paper(arm, tip, tip_kinematics):
+    fixture = _point(tip, tip_kinematics, representation="polyhedral", facets=(3, 3))
+    program = VirtualFixtureProblem(arm, [fixture]).programs[0]
+    assert program.num_constraint_rows == 9
+
+
+def test_unknown_solver_lists_the_choices(arm, tip, tip_kinematics):
+    limits = JointLimits.FromPlant(arm)
+    with pytest.raises(SolverError, match=r"unknown solver 'cplex'; valid choices: 'clarabel'"):
+        FixtureProgram([_point(tip, tip_kinematics)], limits, solver="cplex")
+
+
+def test_osqp_refuses_exact_cones(arm, tip, tip_kinematics):
+    limits = JointLimits.FromPlant(arm)
+    with pytest.raises(SolverError, match=r"'osqp' cannot hold the exact .* \['pivot'\]"):
+        FixtureProgram([_point(tip, tip_kinematics)], limits, solver="osqp")
+
+
+@pytest.mark.parametrize("solver", ["osqp", "clarabel", "scs"])
+def test_each_solver_holds_polyhedral_bounds_to_a_micrometre(arm, tip, tip_kinematics, solver):
+    k = tip_kinematics
+    line = MoveAlongLine(
+        "line", tip, ([*k.p_WF], [1.0, 0.0, 0.0]), representation="polyhedral", facets=16
+    )
+    problem = VirtualFixtureProblem(arm, [line], solver=solver)
+    q = Q0.copy()
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        V = np.r_[0, 0, 0, rng.normal(size=3) * 0.005]
+        result = problem.Solve(q, V, H)
+        assert result.report.status == Status.OK, result.report.message
+        q = q + result.report.dq
+        assert line.error(problem.FrameKinematics(q, "tip")) <= line.tolerance * 1.09 + 1e-6
+
+
+def test_duplicate_fixture_names_are_refused(arm, tip, tip_kinematics):
+    limits = JointLimits.FromPlant(arm)
+    a = _point(tip, tip_kinematics)
+    b = _point(tip, tip_kinematics)
+    with pytest.raises(SolverError, match=r"fixture names must be unique; repeated: \['pivot'\]"):
+        FixtureProgram([a, b], limits)
+
+
+def _rows(n, *, target=0.0, offset=0.0, bound=None):
+    M = np.eye(3, n)
+    return FixtureRows(
+        M, np.full(3, target), M if bound is None else bound, np.full(3, offset), 0.0
+    )
+
+
+def test_non_finite_rows_hold_and_name_the_fixture(arm, tip, tip_kinematics):
+    program = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics)]).programs[0]
+    report = program.Solve([_rows(7, target=np.nan)], Q0, H)
+    assert report.status == Status.NON_FINITE
+    assert report.fixtures == ("pivot",)
+    np.testing.assert_array_equal(report.dq, 0.0)
+
+
+def test_conflicting_strict_bounds_are_infeasible_and_named(arm, tip, tip_kinematics):
+    k = tip_kinematics
+    near = StayOnPoint("near", tip, k.p_WF, recovery="strict")
+    far = StayOnPoint("far", tip, k.p_WF + [0.0, 0.0, 0.01], recovery="strict")
+    problem = VirtualFixtureProblem(arm, [near, far])
+    report = problem.Solve(Q0, np.zeros(6), H).report
+    assert report.status == Status.INFEASIBLE
+    assert report.fixtures == ("far",)
+    assert "no step satisfies every bound" in report.message
+
+
+def test_rate_limits_bound_every_step(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics)])
+    rate = problem.joint_limits.rate
+    for seed in range(10):
+        V = np.random.default_rng(seed).normal(size=6) * [1.5, 1.5, 1.5, 0.05, 0.05, 0.05]
+        dq = problem.Solve(Q0, V, H).report.dq
+        assert np.all(np.abs(dq) <= rate * H * (1 + 1e-6) + 1e-12)
+
+
+def test_joint_outside_its_range_may_only_come_back(arm, tip, tip_kinematics):
+    limits = JointLimits.FromPlant(arm)
+    q = Q0.copy()
+    q[1] = limits.upper[1] + 0.01  # prismatic j2 beyond its upper limit
+    lo, hi = limits.step_bounds(q, H)
+    assert hi[1] == 0.0 and lo[1] < 0.0
+    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics, tolerance=1.0)])
+    dq = problem.Solve(q, np.r_[0, 0, 0, 0, 0, 0.05], H).report.dq
+    assert dq[1] <= 1e-12
+
+
+def test_scaled_program_solves_tiny_and_large_periods_alike(arm, tip, tip_kinematics):
+    # Internal scaling (SPEED_SCALE) keeps the solver's tolerances meaningful for any period.
+    fixture = MoveAlongLine("line", tip, ([*tip_kinematics.p_WF], [1.0, 0.0, 0.0]))
+    problem = VirtualFixtureProblem(arm, [fixture])
+    for period in (1e-4, 1e-3, 0.04, 0.15):
+        speed = 0.002
+        result = problem.Solve(Q0, np.r_[0, 0, 0, speed, 0, 0], period)
+        assert result.report.status == Status.OK
+        moved = (tip_kinematics.J_WF @ result.report.dq)[3]
+        assert moved == pytest.approx(speed * period, rel=0.02)
+
+
+def test_solver_table_lists_cone_support():
+    assert SOLVERS["clarabel"][1] is True
+    assert SOLVERS["osqp"][1] is False
+    assert math.isfinite(len(SOLVERS))

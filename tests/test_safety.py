@@ -1,0 +1,165 @@
+"""The hold-or-command decision of §22.2.2: every unsafe tick holds and says why."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.solvers import SolutionResult
+
+from vf_drake import (
+    FixtureError,
+    FollowInput,
+    MoveAlongLine,
+    SafetyLimits,
+    Status,
+    StayOnPoint,
+    TaskFrame,
+    VirtualFixtureProblem,
+)
+
+from mixed_arm import Q0
+
+H = 1e-3
+
+
+def _line(tip, k, **kw):
+    return MoveAlongLine("line", tip, ([*k.p_WF], [1.0, 0.0, 0.0]), **kw)
+
+
+def _assert_holds(result, status, fixtures=None):
+    assert result.report.status == status, result.report.message
+    np.testing.assert_array_equal(result.report.dq, 0.0)
+    assert result.report.message
+    if fixtures is not None:
+        assert result.report.fixtures == fixtures
+
+
+def test_invalid_input_holds(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    _assert_holds(
+        problem.Solve(Q0, np.r_[0, 0, 0, 0.01, 0, 0], H, input_valid=False), Status.INPUT_INVALID
+    )
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_user_input_holds(arm, tip, tip_kinematics, bad):
+    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    _assert_holds(problem.Solve(Q0, np.r_[0, 0, 0, bad, 0, 0], H), Status.NON_FINITE)
+
+
+def test_non_finite_robot_state_holds(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    q = Q0.copy()
+    q[3] = np.nan
+    _assert_holds(problem.Solve(q, np.zeros(6), H), Status.NON_FINITE)
+
+
+def test_huge_user_input_holds(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    result = problem.Solve(Q0, np.r_[0, 0, 0, 1e30, 0, 0], H)
+    _assert_holds(result, Status.INPUT_OUT_OF_RANGE)
+    assert "limits are 0.1 m/s" in result.report.message
+
+
+def test_non_finite_fixture_target_holds_and_names_the_fixture(arm, tip):
+    class BrokenCurve:
+        def line_at(self, p_WF):
+            return np.full(3, np.nan), np.array([1.0, 0.0, 0.0])
+
+    problem = VirtualFixtureProblem(arm, [MoveAlongLine("curve", tip, BrokenCurve())])
+    _assert_holds(problem.Solve(Q0, np.zeros(6), H), Status.NON_FINITE, ("curve",))
+
+
+def test_frame_that_cannot_move_is_near_singular(arm, tip_kinematics):
+    base = TaskFrame("base_point", "link0")
+    problem = VirtualFixtureProblem(arm, [StayOnPoint("stuck", base, [0, 0, 0])])
+    result = problem.Solve(Q0, np.zeros(6), H)
+    _assert_holds(result, Status.NEAR_SINGULAR, ("stuck",))
+    assert "lost rank" in result.report.message
+
+
+def test_singular_check_can_be_disabled(arm):
+    base = TaskFrame("base_point", "link0")
+    problem = VirtualFixtureProblem(
+        arm, [StayOnPoint("stuck", base, [0, 0, 0])], safety=SafetyLimits(min_singular_value=0)
+    )
+    assert problem.Solve(Q0, np.zeros(6), H).report.status == Status.OK
+
+
+def test_strict_bound_forcing_unasked_motion_is_a_residual_hold(arm, tip, tip_kinematics):
+    # The objective asks to stay put (correction speed 0); the strict bound forces a jump.
+    k = tip_kinematics
+    point = StayOnPoint(
+        "pinned", tip, k.p_WF + [1.3e-4, 0, 0], recovery="strict", correction_speed=0.0
+    )
+    problem = VirtualFixtureProblem(arm, [point, FollowInput("hand", tip)])
+    _assert_holds(problem.Solve(Q0, np.zeros(6), H), Status.RESIDUAL_TOO_LARGE)
+
+
+def test_relax_is_explicit_and_widens_tolerances(arm, tip, tip_kinematics):
+    line = _line(tip, tip_kinematics, tolerance=1e-4, correction_speed=0.0)
+    push = FollowInput("push", tip, components="translation")
+    problem = VirtualFixtureProblem(arm, [line, push])
+
+    def drift(relax):
+        q = Q0.copy()
+        for _ in range(300):
+            result = problem.Solve(q, np.r_[0, 0, 0, 0, 0.005, 0], H, relax=relax)
+            q = q + result.report.dq
+        return result, line.error(problem.FrameKinematics(q, "tip"))
+
+    held, error = drift(relax=False)
+    assert held.report.status == Status.OK and error <= 1e-4 + 1e-7
+    relaxed, error = drift(relax=True)
+    assert relaxed.report.status == Status.RELAXED
+    assert 1e-4 < error <= 1e-3 + 1e-7  # relax_scale 10 × ε, never more
+
+
+def test_loose_solver_tolerances_are_caught_as_bound_violations(arm, tip, tip_kinematics):
+    line = _line(tip, tip_kinematics, representation="polyhedral", tolerance=1e-5)
+    problem = VirtualFixtureProblem(
+        arm,
+        [line, FollowInput("push", tip)],
+        solver="osqp",
+        solver_options={"eps_abs": 1e-1, "eps_rel": 1e-1, "polishing": 0},
+    )
+    statuses = set()
+    q = Q0.copy()
+    for i in range(50):
+        V = np.r_[0, 0, 0, 0.0, 0.02 * math.cos(i), 0.02]
+        result = problem.Solve(q, V, H)
+        statuses.add(result.report.status)
+        q = q + result.report.dq
+        assert line.error(problem.FrameKinematics(q, "tip")) <= 1e-5 * 1.09 + 2e-6
+    assert Status.BOUND_VIOLATED in statuses
+
+
+def test_solver_failure_holds(arm, tip, tip_kinematics):
+    line = _line(tip, tip_kinematics, representation="polyhedral")
+    problem = VirtualFixtureProblem(
+        arm,
+        [line, FollowInput("push", tip)],
+        solver="osqp",
+        solver_options={"max_iter": 1, "polishing": 0},
+    )
+    result = problem.Solve(Q0, np.r_[0, 0, 0, 0.01, 0.01, 0], H)
+    _assert_holds(result, Status.SOLVER_FAILED)
+    assert SolutionResult.kIterationLimit.name in result.report.message
+
+
+def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    _assert_holds(problem.Solve(Q0, np.zeros(6), H, phase=3), Status.INPUT_INVALID)
+
+
+def test_status_reasons_and_motion():
+    assert Status.NEAR_SINGULAR.reason == "near_singular"
+    assert Status.OK.moves and Status.RELAXED.moves
+    assert not any(s.moves for s in Status if s not in (Status.OK, Status.RELAXED))
+
+
+def test_safety_limits_are_validated():
+    with pytest.raises(FixtureError, match="max_input_speed must be finite and > 0"):
+        SafetyLimits(max_input_speed=-1)
+    with pytest.raises(FixtureError, match="min_singular_value must be finite and ≥ 0"):
+        SafetyLimits(min_singular_value=np.nan)

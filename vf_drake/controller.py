@@ -1,0 +1,199 @@
+"""VirtualFixtureController: the virtual-fixture control law as a Drake LeafSystem."""
+
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from vf_drake.errors import FixtureError
+from vf_drake.problem import VirtualFixtureProblem
+from vf_drake.safety import Status, TickReport
+
+#: Entries of the ``status`` output port, in order.
+STATUS_FIELDS = ("code", "residual", "tick_time_us", "solve_time_us")
+
+
+class VirtualFixtureController(LeafSystem):
+    """Each control period, solves the fixture problem and commands q + Δq, or holds still.
+
+    .. pydrake_system::
+
+        name: VirtualFixtureController
+        input_ports:
+        - robot_state
+        - user_input
+        - user_input_valid (optional)
+        - relax (optional)
+        - phase (optional)
+        output_ports:
+        - joint_position_command
+        - joint_state_command
+        - status
+        - fixture_errors
+        - goal_errors
+        - status_report
+
+    Input ports:
+        robot_state: Measured [q; v] of the controlled plant (rad, m; rad/s, m/s), size 2n.
+        user_input: The user's desired spatial velocity of the command frame, [ω; v] in world
+            (rad/s, m/s), size 6 — Drake's order, rotation first. Sources scale force, joystick
+            or master motion into this (see :mod:`vf_drake.inputs`).
+        user_input_valid: Size 1; ≥ 0.5 means valid. While it is below 0.5 (stale, invalid or
+            paused input) the robot holds. Unconnected means always valid.
+        relax: Size 1; ≥ 0.5 while the user explicitly asks to relax the constraints (tolerances
+            × ``safety.relax_scale``). Unconnected means never.
+        phase: Size 1; the index of the active phase (from a
+            :class:`~vf_drake.sequencer.Sequencer`). Unconnected means phase 0.
+
+    Output ports (all from state, updated once per period — no direct feedthrough):
+        joint_position_command: q_cmd (rad, m), size n: q + Δq, or the held position.
+        joint_state_command: [q_cmd; Δq/h] (rad, m; rad/s, m/s), size 2n, for a PD servo's
+            desired state.
+        status: [code, residual, tick_time_us, solve_time_us], size 4; ``code`` is a
+            :class:`~vf_drake.safety.Status`.
+        fixture_errors: Each fixture's signed error (m or rad), size F, in
+            ``problem.fixtures`` order; NaN for fixtures of inactive phases.
+        goal_errors: The active phase's goal errors (m or rad), size G (padded with 0).
+        status_report: The last :class:`~vf_drake.safety.TickReport` (abstract), with the
+            reason and the fixtures involved.
+
+    A hold latches the measured position at its first tick and commands it until a tick may
+    move again.
+
+    Args:
+        plant: The controlled robot's finalized MultibodyPlant (see
+            :class:`~vf_drake.problem.VirtualFixtureProblem`).
+        fixtures, phases: The task's fixtures, or its phases.
+        control_period: h (s), > 0.
+        **problem_kwargs: ``joint_limits``, ``command_frame``, ``solver``,
+            ``solver_options``, ``safety`` — see :class:`~vf_drake.problem.VirtualFixtureProblem`.
+    """
+
+    def __init__(
+        self, plant, fixtures=None, *, phases=None, control_period: float, **problem_kwargs
+    ):
+        super().__init__()
+        if not (np.isfinite(control_period) and control_period > 0):
+            raise FixtureError(f"control_period must be finite and > 0 s; got {control_period}")
+        self.problem = VirtualFixtureProblem(plant, fixtures, phases=phases, **problem_kwargs)
+        self.control_period = float(control_period)
+        n = plant.num_positions()
+        self._n = n
+        num_fixtures = len(self.problem.fixtures)
+        num_goals = self.problem.max_goals
+
+        self._state_port = self.DeclareVectorInputPort("robot_state", 2 * n)
+        self._user_port = self.DeclareVectorInputPort("user_input", 6)
+        self._valid_port = self.DeclareVectorInputPort("user_input_valid", 1)
+        self._relax_port = self.DeclareVectorInputPort("relax", 1)
+        self._phase_port = self.DeclareVectorInputPort("phase", 1)
+
+        self._command_state = self.DeclareDiscreteState(2 * n)
+        self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS) + 1)  # + hold latch
+        self._errors_state = self.DeclareDiscreteState(max(num_fixtures, 1))
+        self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
+        self._report_state = self.DeclareAbstractState(
+            AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
+        )
+
+        self.DeclareStateOutputPort("joint_state_command", self._command_state)
+        self.DeclareVectorOutputPort(
+            "joint_position_command", n, self._CalcPositionCommand, {self.xd_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "status", len(STATUS_FIELDS), self._CalcStatus, {self.xd_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "fixture_errors", num_fixtures, self._CalcErrors, {self.xd_ticket()}
+        )
+        self.DeclareVectorOutputPort("goal_errors", num_goals, self._CalcGoals, {self.xd_ticket()})
+        self.DeclareStateOutputPort("status_report", self._report_state)
+
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.control_period, 0.0, self._Tick)
+
+    # ------------------------------------------------------------------ events
+
+    def _Initialize(self, context, state):
+        q = self._state_port.Eval(context)[: self._n]
+        if not np.all(np.isfinite(q)):
+            raise FixtureError("the initial robot state is not finite")
+        state.get_mutable_discrete_state(self._command_state).set_value(
+            np.concatenate((q, np.zeros(self._n)))
+        )
+
+    def _Tick(self, context, state):
+        start = time.perf_counter()
+        n = self._n
+        q = self._state_port.Eval(context)[:n]
+        user = self._user_port.Eval(context)
+        valid = _flag(self._valid_port, context, default=True)
+        relax = _flag(self._relax_port, context, default=False)
+        phase = 0
+        if self._phase_port.HasValue(context):
+            value = self._phase_port.Eval(context)[0]
+            phase = round(value) if np.isfinite(value) else -1
+        result = self.problem.Solve(
+            q, user, self.control_period, phase=phase, relax=relax, input_valid=valid
+        )
+        report = result.report
+
+        discrete = state.get_mutable_discrete_state()
+        command = discrete.get_mutable_vector(self._command_state).get_mutable_value()
+        status = discrete.get_mutable_vector(self._status_state).get_mutable_value()
+        if report.moves:
+            command[:n] = q + report.dq
+            command[n:] = report.dq / self.control_period
+            status[4] = 0.0
+        else:
+            if status[4] == 0.0 and np.all(np.isfinite(q)):
+                command[:n] = q  # latch the hold at the measured position
+            command[n:] = 0.0
+            status[4] = 1.0
+        discrete.get_mutable_vector(self._errors_state).SetFromVector(
+            result.fixture_errors if result.fixture_errors.size else np.zeros(1)
+        )
+        discrete.get_mutable_vector(self._goals_state).SetFromVector(
+            result.goal_errors if result.goal_errors.size else np.zeros(1)
+        )
+        state.get_mutable_abstract_state(self._report_state).set_value(report)
+        status[0] = float(report.status)
+        status[1] = report.residual
+        status[3] = report.solve_time_us
+        status[2] = (time.perf_counter() - start) * 1e6
+
+    # ----------------------------------------------------------------- outputs
+
+    def _CalcPositionCommand(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state(self._command_state).value()[: self._n])
+
+    def _CalcStatus(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state(self._status_state).value()[:4])
+
+    def _CalcErrors(self, context, output: BasicVector):
+        size = output.size()
+        output.SetFromVector(context.get_discrete_state(self._errors_state).value()[:size])
+
+    def _CalcGoals(self, context, output: BasicVector):
+        size = output.size()
+        output.SetFromVector(context.get_discrete_state(self._goals_state).value()[:size])
+
+    # ------------------------------------------------------------------- ports
+
+    def get_robot_state_input_port(self):
+        return self._state_port
+
+    def get_user_input_port(self):
+        return self._user_port
+
+    def fixture_names(self) -> list[str]:
+        """Names of the entries of the ``fixture_errors`` port, in order."""
+        return self.problem.fixture_names()
+
+
+def _flag(port, context, *, default: bool) -> bool:
+    if not port.HasValue(context):
+        return default
+    value = port.Eval(context)[0]
+    return bool(np.isfinite(value) and value >= 0.5)

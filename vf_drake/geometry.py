@@ -1,0 +1,62 @@
+"""Small 3-D vector helpers used on the control tick.
+
+They exist because the tick is budgeted in microseconds: ``numpy.cross`` costs about 16 µs on a
+3-vector here, the explicit formula below about 1.5 µs. Everything else (rotations, transforms,
+splines) comes from Drake.
+"""
+
+import math
+
+import numpy as np
+
+from vf_drake.errors import FixtureError
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Returns a × b for two 3-vectors."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def norm3(a: np.ndarray) -> float:
+    """Returns the Euclidean norm of a short vector, as a Python float."""
+    return math.sqrt(float(a @ a))
+
+
+def unit(a, *, name: str = "vector") -> np.ndarray:
+    """Returns ``a / |a|`` as a float array; raises ``FixtureError`` naming ``name`` if |a| ≈ 0."""
+    a = np.asarray(a, dtype=float)
+    length = math.sqrt(float(a @ a))
+    if not math.isfinite(length) or length < 1e-12:
+        raise FixtureError(f"{name} must be a finite, non-zero vector; got {a.tolist()}")
+    return a / length
+
+
+def perpendicular_basis(d: np.ndarray) -> np.ndarray:
+    """Returns a 3×2 matrix whose columns are an orthonormal basis of the plane ⊥ unit vector d.
+
+    The basis is a deterministic function of d (it starts from the world axis least aligned with
+    d), so a polyhedral approximation built on it does not spin from tick to tick: the paper's
+    rotation R₃ of eq. 22.13, which "is not unique".
+    """
+    k = int(np.argmin(np.abs(d)))
+    seed = np.zeros(3)
+    seed[k] = 1.0
+    b1 = seed - d * float(d[k])
+    b1 /= math.sqrt(float(b1 @ b1))
+    b2 = cross3(d, b1)
+    return np.column_stack((b1, b2))
+
+
+def clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    """Returns v scaled down, if needed, so that |v| ≤ limit (limit ≥ 0)."""
+    length = math.sqrt(float(v @ v))
+    if length <= limit:
+        return v
+    return v * (limit / length)
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    """Returns the angle in [0, π] between two unit 3-vectors, accurate near 0 and π (rad)."""
+    return math.atan2(norm3(cross3(a, b)), float(a @ b))

@@ -1,0 +1,160 @@
+"""Task frames: frames fixed to a robot body, with the axis the fixtures constrain.
+
+A :class:`TaskFrame` is a description (names and numbers, loadable from YAML). Bound to a
+MultibodyPlant it becomes a :class:`TaskFrameEvaluator`, which gives, from a plant context, the
+frame's :class:`FrameKinematics`: its pose, its axis in world and its 6×n spatial Jacobian with
+respect to the joint increments Δq.
+
+Spatial vectors follow Drake's order [ω; v] (rotation first); the paper writes [p; r].
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import (
+    FrameIndex,
+    JacobianWrtVariable,
+    JointIndex,
+    ModelInstanceIndex,
+)
+
+from vf_drake.errors import FixtureError, ModelError, format_choices
+from vf_drake.geometry import unit
+
+
+@dataclass(frozen=True)
+class TaskFrame:
+    """A frame F fixed to a robot body, and a unit axis l̂ in it (the paper's task frame {i}).
+
+    Attributes:
+        name: Unique name of the task frame, e.g. ``"tool_tip"``.
+        parent_frame: Name of a body or frame of the plant that F is fixed to, e.g. ``"tool"``
+            or ``"needle_tip"``.
+        X_PF: Pose of F in the parent frame P (m). Identity by default.
+        axis_F: The axis l̂ expressed in F (unit 3-vector); +z by default, the tool axis.
+        model_instance: Name of the model instance holding ``parent_frame``, when the name is
+            ambiguous; ``None`` searches every instance.
+    """
+
+    name: str
+    parent_frame: str
+    X_PF: RigidTransform = field(default_factory=RigidTransform)
+    axis_F: tuple = (0.0, 0.0, 1.0)
+    model_instance: str | None = None
+
+    def __post_init__(self):
+        if not self.name:
+            raise FixtureError("a TaskFrame needs a non-empty name")
+        axis = unit(self.axis_F, name=f"TaskFrame '{self.name}' axis_F")
+        object.__setattr__(self, "axis_F", tuple(float(a) for a in axis))
+
+
+@dataclass
+class FrameKinematics:
+    """The kinematics of a task frame F at one configuration q.
+
+    Attributes:
+        p_WF: Position of F's origin in world (m), shape (3,).
+        R_WF: Orientation of F in world, shape (3, 3).
+        axis_W: The task frame's axis l̂ expressed in world (unit), shape (3,).
+        J_WF: Spatial velocity Jacobian of F's origin in world, rows [ω; v], shape (6, n), with
+            respect to the joint increments Δq (rad or m per joint).
+    """
+
+    p_WF: np.ndarray
+    R_WF: np.ndarray
+    axis_W: np.ndarray
+    J_WF: np.ndarray
+
+
+class TaskFrameEvaluator:
+    """A :class:`TaskFrame` resolved in one MultibodyPlant.
+
+    The plant's joints must all be 1-DoF (revolute or prismatic), so that q̇ = v and the Jacobian
+    with respect to v is also the Jacobian with respect to Δq.
+    """
+
+    def __init__(self, plant, task_frame: TaskFrame):
+        self.task_frame = task_frame
+        self._plant = plant
+        parent = _find_frame(plant, task_frame.parent_frame, task_frame.model_instance)
+        self._body_frame = parent.body().body_frame()
+        self._body = parent.body()
+        X_BF = parent.GetFixedPoseInBodyFrame() @ task_frame.X_PF
+        self._X_BF = X_BF
+        self._p_BoFo_B = X_BF.translation().copy()
+        self._R_BF = X_BF.rotation().matrix().copy()
+        self._axis_F = np.array(task_frame.axis_F)
+        self._world = plant.world_frame()
+
+    @property
+    def name(self) -> str:
+        return self.task_frame.name
+
+    def Calc(self, plant_context) -> FrameKinematics:
+        """Returns the frame's kinematics at the positions set in ``plant_context``."""
+        X_WB = self._plant.EvalBodyPoseInWorld(plant_context, self._body)
+        R_WB = X_WB.rotation().matrix()
+        p_WF = X_WB.translation() + R_WB @ self._p_BoFo_B
+        R_WF = R_WB @ self._R_BF
+        J_WF = self._plant.CalcJacobianSpatialVelocity(
+            plant_context,
+            JacobianWrtVariable.kV,
+            self._body_frame,
+            self._p_BoFo_B,
+            self._world,
+            self._world,
+        )
+        return FrameKinematics(p_WF=p_WF, R_WF=R_WF, axis_W=R_WF @ self._axis_F, J_WF=J_WF)
+
+
+def _find_frame(plant, name: str, model_instance: str | None):
+    """Returns the plant frame (or body frame) called ``name``, with a clear error if absent."""
+    if model_instance is not None:
+        if not plant.HasModelInstanceNamed(model_instance):
+            instances = [
+                plant.GetModelInstanceName(ModelInstanceIndex(i))
+                for i in range(plant.num_model_instances())
+            ]
+            raise ModelError(
+                f"no model instance '{model_instance}'; valid choices: {format_choices(instances)}"
+            )
+        instance = plant.GetModelInstanceByName(model_instance)
+        if plant.HasFrameNamed(name, instance):
+            return plant.GetFrameByName(name, instance)
+    elif plant.HasFrameNamed(name):
+        return plant.GetFrameByName(name)
+    raise ModelError(
+        f"no body or frame named '{name}' in the robot model; "
+        f"valid choices: {format_choices(frame_names(plant))}"
+    )
+
+
+def frame_names(plant) -> list[str]:
+    """Returns the names of every frame of the plant except the world's, sorted."""
+    names = {plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())}
+    names.discard("world")
+    names.discard("")
+    return sorted(names)
+
+
+def check_one_dof_joints(plant) -> None:
+    """Raises ``ModelError`` unless q̇ = v for the plant (all joints revolute or prismatic)."""
+    if plant.num_positions() != plant.num_velocities():
+        raise ModelError(
+            "the controlled plant has joints with quaternion or multi-DoF positions "
+            f"(num_positions {plant.num_positions()} ≠ num_velocities {plant.num_velocities()}); "
+            "virtual fixtures need revolute or prismatic joints, weld any floating base"
+        )
+
+
+def joint_names(plant) -> list[str]:
+    """Returns the name of the joint that owns each position of the plant, shape (nq,)."""
+    names = [f"q{i}" for i in range(plant.num_positions())]
+    for i in range(plant.num_joints()):
+        joint = plant.get_joint(JointIndex(i))
+        for k in range(joint.num_positions()):
+            suffix = f"_{k}" if joint.num_positions() > 1 else ""
+            names[joint.position_start() + k] = joint.name() + suffix
+    return names

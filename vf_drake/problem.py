@@ -1,0 +1,267 @@
+"""VirtualFixtureProblem: one control tick without a Diagram — kinematics, fixtures, program.
+
+The pure problem object behind :class:`~vf_drake.controller.VirtualFixtureController` (in the
+spirit of mink's ``solve_ik``): tests, notebooks and hardware bridges can build it from a
+MultibodyPlant and call :meth:`VirtualFixtureProblem.Solve` with a configuration and a user
+input.
+
+A task may have several **phases** (the substeps of suturing), each with its own fixtures and
+the goals that end it; a single list of fixtures is one phase.
+"""
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vf_drake.errors import FixtureError
+from vf_drake.fixtures.base import Fixture
+from vf_drake.fixtures.joint_limits import JointLimits
+from vf_drake.geometry import cross3
+from vf_drake.kinematics import (
+    FrameKinematics,
+    TaskFrame,
+    TaskFrameEvaluator,
+    check_one_dof_joints,
+)
+from vf_drake.program import FixtureProgram
+from vf_drake.safety import SafetyLimits, Status, TickReport
+
+
+@dataclass
+class Goal:
+    """A phase's goal: reached when ``|measure.error(·)| ≤ threshold``.
+
+    Attributes:
+        measure: A fixture used as a measure (it need not be in the phase's program), e.g. a
+            :class:`~vf_drake.fixtures.stay_on_point.StayOnPoint` at the entry point.
+        threshold: The error below which the goal is reached (m or rad).
+    """
+
+    measure: Fixture
+    threshold: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.threshold) and self.threshold >= 0):
+            raise FixtureError(f"goal '{self.measure.name}': threshold must be finite and ≥ 0")
+
+
+@dataclass
+class Phase:
+    """A set of fixtures active together, and the goals that complete it.
+
+    Attributes:
+        name: e.g. ``"align_tip"``.
+        fixtures: The fixtures whose rows and bounds make the phase's program.
+        goals: When every goal is reached the sequencer may move to the next phase.
+    """
+
+    name: str
+    fixtures: Sequence[Fixture]
+    goals: Sequence[Goal] = field(default_factory=tuple)
+
+
+@dataclass
+class TickResult:
+    """The outcome of one tick.
+
+    Attributes:
+        report: Status, step Δq, residual and reason (:class:`~vf_drake.safety.TickReport`).
+        fixture_errors: Each fixture's signed error (SI), shape (F,) over all phases' fixtures
+            in :attr:`VirtualFixtureProblem.fixtures` order; NaN for fixtures not in the phase.
+        goal_errors: The phase's goal errors (SI), shape (G_max,), padded with 0.
+        kinematics: The task frames' kinematics this tick, by frame name.
+    """
+
+    report: TickReport
+    fixture_errors: np.ndarray
+    goal_errors: np.ndarray
+    kinematics: dict
+
+
+class VirtualFixtureProblem:
+    """The per-tick virtual-fixture problem for one robot.
+
+    Args:
+        plant: A finalized MultibodyPlant of the controlled robot (and tool); all its joints
+            are controlled and must be 1-DoF. It is only read; the problem owns its context.
+        fixtures: The fixtures of a single-phase task. Give either this or ``phases``.
+        phases: The phases of a multi-step task.
+        joint_limits: Defaults to the plant's position and velocity limits.
+        command_frame: The task frame whose spatial velocity the user's input commands;
+            defaults to the first fixture's frame.
+        solver, solver_options, safety: See :class:`~vf_drake.program.FixtureProgram`.
+    """
+
+    def __init__(
+        self,
+        plant,
+        fixtures: Sequence[Fixture] | None = None,
+        *,
+        phases: Sequence[Phase] | None = None,
+        joint_limits: JointLimits | None = None,
+        command_frame: TaskFrame | None = None,
+        solver: str = "clarabel",
+        solver_options: dict | None = None,
+        safety: SafetyLimits | None = None,
+    ):
+        if (fixtures is None) == (phases is None):
+            raise FixtureError("give either fixtures or phases, not both and not neither")
+        if phases is None:
+            phases = [Phase("main", list(fixtures))]
+        if not phases or not all(p.fixtures for p in phases):
+            raise FixtureError("every phase needs at least one fixture")
+        check_one_dof_joints(plant)
+        self.plant = plant
+        self.phases = list(phases)
+        self.safety = safety or SafetyLimits()
+        self.joint_limits = joint_limits or JointLimits.FromPlant(plant)
+        if self.joint_limits.num_joints != plant.num_positions():
+            raise FixtureError(
+                f"joint limits cover {self.joint_limits.num_joints} joints but the plant has "
+                f"{plant.num_positions()}"
+            )
+        self.fixtures = _unique_fixtures(self.phases)
+        self._fixture_index = {f.name: i for i, f in enumerate(self.fixtures)}
+        self.command_frame = command_frame or self.phases[0].fixtures[0].frame
+        frames = [self.command_frame]
+        for p in self.phases:
+            frames += [f.frame for f in p.fixtures] + [g.measure.frame for g in p.goals]
+        self._evaluators = {}
+        for frame in frames:
+            known = self._evaluators.get(frame.name)
+            if known is not None and known.task_frame != frame:
+                raise FixtureError(f"two different task frames are both named '{frame.name}'")
+            if known is None:
+                self._evaluators[frame.name] = TaskFrameEvaluator(plant, frame)
+        self.programs = [
+            FixtureProgram(
+                p.fixtures,
+                self.joint_limits,
+                solver=solver,
+                solver_options=solver_options,
+                safety=self.safety,
+            )
+            for p in self.phases
+        ]
+        self._phase_frames = [
+            sorted(
+                {self.command_frame.name}
+                | {f.frame.name for f in p.fixtures}
+                | {g.measure.frame.name for g in p.goals}
+            )
+            for p in self.phases
+        ]
+        self._phase_columns = [
+            np.array([self._fixture_index[f.name] for f in p.fixtures]) for p in self.phases
+        ]
+        self.max_goals = max(len(p.goals) for p in self.phases)
+        self._context = plant.CreateDefaultContext()
+
+    @property
+    def num_joints(self) -> int:
+        return self.plant.num_positions()
+
+    def Solve(
+        self,
+        q: np.ndarray,
+        V_user: np.ndarray,
+        period: float,
+        *,
+        phase: int = 0,
+        relax: bool = False,
+        input_valid: bool = True,
+    ) -> TickResult:
+        """Solves one tick at configuration q for the user's input.
+
+        Args:
+            q: Measured joint positions (rad or m), shape (n,).
+            V_user: Desired spatial velocity of the command frame, [ω; v] in world
+                (rad/s, m/s), shape (6,).
+            period: Control period h (s).
+            phase: Index of the active phase.
+            relax: The user's explicit relax action: tolerances × ``safety.relax_scale``.
+            input_valid: False holds the robot (stale, invalid or paused input).
+
+        Returns:
+            The :class:`TickResult`; ``report.dq`` is the step to command (zero on a hold).
+        """
+        n = self.num_joints
+        zero = np.zeros(n)
+        errors = np.full(len(self.fixtures), np.nan)
+        goals = np.zeros(self.max_goals)
+        if not 0 <= phase < len(self.phases):
+            report = TickReport(
+                Status.INPUT_INVALID, (), f"phase {phase} is not in 0..{len(self.phases) - 1}"
+            )
+            report.dq = zero
+            return TickResult(report, errors, goals, {})
+        if not math.isfinite(float(q.sum())):
+            report = TickReport(
+                Status.NON_FINITE, (), "the measured joint positions are not finite"
+            )
+            report.dq = zero
+            return TickResult(report, errors, goals, {})
+        self.plant.SetPositions(self._context, q)
+        kinematics = {
+            name: self._evaluators[name].Calc(self._context) for name in self._phase_frames[phase]
+        }
+        V_user = np.asarray(V_user, dtype=float)
+        user_ok = math.isfinite(float(V_user.sum()))
+        V_safe = V_user if user_ok else np.zeros(6)
+        p_WC = kinematics[self.command_frame.name].p_WF
+        omega = V_safe[:3]
+        fixtures = self.phases[phase].fixtures
+        rows = []
+        for f in fixtures:
+            kin = kinematics[f.frame.name]
+            V_F = np.concatenate((omega, V_safe[3:] + cross3(omega, kin.p_WF - p_WC)))
+            rows.append(f.compute_rows(kin, V_F, period))
+        errors[self._phase_columns[phase]] = [r.error for r in rows]
+        for i, g in enumerate(self.phases[phase].goals):
+            goals[i] = g.measure.error(kinematics[g.measure.frame.name])
+
+        report = self._input_check(V_user, user_ok, input_valid)
+        if report is None:
+            scale = self.safety.relax_scale if relax else 1.0
+            report = self.programs[phase].Solve(rows, q, period, tolerance_scale=scale)
+        report.dq = report.dq if report.status.moves else zero
+        return TickResult(report, errors, goals, kinematics)
+
+    def _input_check(self, V_user, user_ok, input_valid) -> TickReport | None:
+        if not input_valid:
+            return TickReport(Status.INPUT_INVALID, (), "the user input is invalid or stale")
+        if not user_ok:
+            return TickReport(Status.NON_FINITE, (), "the user input is not finite")
+        speed = math.sqrt(float(V_user[3:] @ V_user[3:]))
+        angular = math.sqrt(float(V_user[:3] @ V_user[:3]))
+        if speed > self.safety.max_input_speed or angular > self.safety.max_input_angular_speed:
+            return TickReport(
+                Status.INPUT_OUT_OF_RANGE,
+                (),
+                f"the user input asks for {speed:.3g} m/s and {angular:.3g} rad/s; limits are "
+                f"{self.safety.max_input_speed:g} m/s and "
+                f"{self.safety.max_input_angular_speed:g} rad/s",
+            )
+        return None
+
+    def FrameKinematics(self, q: np.ndarray, frame_name: str) -> FrameKinematics:
+        """Returns the named task frame's kinematics at q (for metrics and visualization)."""
+        self.plant.SetPositions(self._context, q)
+        return self._evaluators[frame_name].Calc(self._context)
+
+    def fixture_names(self) -> list[str]:
+        return [f.name for f in self.fixtures]
+
+
+def _unique_fixtures(phases) -> list[Fixture]:
+    """All fixtures of all phases, each once, in order; a name must mean one object."""
+    seen = {}
+    for p in phases:
+        for f in p.fixtures:
+            other = seen.get(f.name)
+            if other is not None and other is not f:
+                raise FixtureError(f"two different fixtures are both named '{f.name}'")
+            seen[f.name] = f
+    return list(seen.values())

@@ -1,0 +1,118 @@
+"""Status codes and the thresholds of the hold-or-command decision (§22.2.2).
+
+A tick commands motion only when its status is :attr:`Status.OK` or :attr:`Status.RELAXED`;
+every other status holds the robot still (Δq = 0) and names its reason and the fixtures
+involved. Constraints are relaxed only while the user explicitly asks (the ``relax`` input).
+"""
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vf_drake.errors import FixtureError
+
+
+class Status(enum.IntEnum):
+    """Why a tick moved or held. The value is what the ``status`` port carries."""
+
+    OK = 0
+    #: Commanding motion with tolerances widened by the user's explicit relax action.
+    RELAXED = 1
+    #: The user input was flagged invalid or stale (or paused); the robot holds.
+    INPUT_INVALID = 2
+    #: A robot state, user input, fixture target or Jacobian entry was NaN or infinite.
+    NON_FINITE = 3
+    #: The user input asked for more than ``max_input_speed`` / ``max_input_angular_speed``.
+    INPUT_OUT_OF_RANGE = 4
+    #: No Δq satisfies every bound (e.g. a strict fixture that one step cannot get back into).
+    INFEASIBLE = 5
+    #: The solver failed for another reason (iteration limit, numerical trouble, exception).
+    SOLVER_FAILED = 6
+    #: A bounded direction of some fixture has lost rank: the robot is near a singularity.
+    NEAR_SINGULAR = 7
+    #: The returned Δq is not finite or leaves the joint step box: an "extremely large" solution.
+    SOLUTION_TOO_LARGE = 8
+    #: The solver's Δq violates a fixture bound by more than ``bound_tolerance``.
+    BOUND_VIOLATED = 9
+    #: The objective residual is larger than standing still would give: no appropriate solution.
+    RESIDUAL_TOO_LARGE = 10
+
+    @property
+    def reason(self) -> str:
+        """The snake_case reason, e.g. ``"near_singular"``."""
+        return self.name.lower()
+
+    @property
+    def moves(self) -> bool:
+        """True if a tick with this status commands motion."""
+        return self in (Status.OK, Status.RELAXED)
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Thresholds of the safety checks. Defaults suit a surgical robot moving ≲ 10 mm/s.
+
+    Attributes:
+        max_input_speed: Largest user translational speed accepted (m/s). 0.1 by default.
+        max_input_angular_speed: Largest user angular speed accepted (rad/s). 2.0 by default.
+        min_singular_value: Smallest singular value allowed for any fixture's bounded rows
+            C = ∂e/∂Δq (m/rad, m/m or rad/rad); below it the tick holds as near-singular.
+            1e-3 by default.
+        bound_tolerance: How far the solver's step may violate a bound (m or rad) before the
+            tick holds. 1e-6 by default: the bounds hold to a micrometre.
+        max_residual_ratio: Hold if the objective residual exceeds this multiple of the residual
+            of standing still, ‖M Δq − t‖ > ratio · ‖t‖ (+ 1e-9). Δq = 0 is always a candidate,
+            so an optimal step has ratio ≤ 1; more means the solution is wrong. 1.0 by default.
+        relax_scale: The factor on every fixture's tolerance while the user holds the relax
+            action. 10 by default.
+    """
+
+    max_input_speed: float = 0.1
+    max_input_angular_speed: float = 2.0
+    min_singular_value: float = 1e-3
+    bound_tolerance: float = 1e-6
+    max_residual_ratio: float = 1.0
+    relax_scale: float = 10.0
+
+    def __post_init__(self):
+        for name in (
+            "max_input_speed",
+            "max_input_angular_speed",
+            "bound_tolerance",
+            "max_residual_ratio",
+            "relax_scale",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise FixtureError(f"safety limits: {name} must be finite and > 0; got {value}")
+        if not (np.isfinite(self.min_singular_value) and self.min_singular_value >= 0):
+            raise FixtureError(
+                f"safety limits: min_singular_value must be finite and ≥ 0; "
+                f"got {self.min_singular_value}"
+            )
+
+
+@dataclass
+class TickReport:
+    """What one tick decided and why.
+
+    Attributes:
+        status: The tick's :class:`Status`.
+        fixtures: Names of the fixtures involved in a hold (empty if none or not applicable).
+        message: A one-line human-readable explanation.
+        dq: The step commanded (zeros on a hold), shape (n,).
+        residual: The objective residual ‖M Δq − t‖ over all fixtures (m or rad per tick).
+        solve_time_us: Wall time of the solver call (µs); 0 if it was not called.
+    """
+
+    status: Status
+    fixtures: tuple = ()
+    message: str = ""
+    dq: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    residual: float = 0.0
+    solve_time_us: float = 0.0
+
+    @property
+    def moves(self) -> bool:
+        return self.status.moves
