@@ -163,6 +163,17 @@ class VirtualFixtureController(LeafSystem):
         status[3] = report.solve_time_us
         status[2] = (time.perf_counter() - start) * 1e6
 
+    def SetInitialCommand(self, context, q0) -> None:
+        """Sets the command state to [q0; 0] (rad, m), e.g. before the first tick.
+
+        Needed where the robot state is the command itself (a kinematic robot); the
+        initialization event then reads q0 back.
+        """
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (self._n,) or not np.all(np.isfinite(q0)):
+            raise FixtureError(f"the initial command must be {self._n} finite joint positions")
+        context.SetDiscreteState(self._command_state, np.concatenate((q0, np.zeros(self._n))))
+
     # ----------------------------------------------------------------- outputs
 
     def _CalcPositionCommand(self, context, output: BasicVector):

@@ -1,0 +1,135 @@
+"""The ``vf-drake`` command line: simulate scenarios, list them, benchmark.
+
+Errors the user can fix (a bad scenario file, an unknown model frame, a bad option) print one
+line and exit with status 2; they never print a traceback.
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from vf_drake.errors import VfDrakeError
+from vf_drake.inputs.config import INPUT_SOURCES
+
+#: Where the shipped scenarios live.
+DIAGRAMS_DIR = Path(__file__).resolve().parents[1] / "diagrams"
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return 2
+    try:
+        return args.run(args)
+    except VfDrakeError as e:
+        print(f"vf-drake: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vf-drake: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="vf-drake", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(title="commands")
+
+    simulate = sub.add_parser("simulate", help="simulate a scenario and report its metrics")
+    simulate.add_argument("scenario", help="a scenario YAML file, or the name of a shipped one")
+    simulate.add_argument("--duration", type=float, help="simulated seconds per trial")
+    simulate.add_argument("--trials", type=int, help="number of trials (seeds seed, seed+1, ...)")
+    simulate.add_argument("--seed", type=int, help="random seed of the first trial")
+    simulate.add_argument("--input", choices=INPUT_SOURCES, help="swap the input source")
+    simulate.add_argument("--plant", choices=("kinematic", "dynamic"), help="the plant mode")
+    simulate.add_argument("--control-period", type=float, help="control period (s)")
+    simulate.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
+    simulate.add_argument("--record", metavar="FILE.html", help="write a Meshcat replay")
+    simulate.add_argument("--log", metavar="FILE.npz", help="write every tick's log")
+    simulate.add_argument("--metrics", metavar="FILE.json", help="write the metrics JSON")
+    simulate.add_argument("--plot", metavar="FILE.png", help="write the error-profile figure")
+    simulate.add_argument("--quiet", action="store_true", help="print no table")
+    simulate.set_defaults(run=_simulate)
+
+    listing = sub.add_parser("list", help="list the shipped scenarios")
+    listing.set_defaults(run=_list)
+
+    bench = sub.add_parser("bench", help="measure solve and tick times against peers")
+    bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    bench.add_argument("--quick", action="store_true", help="few repetitions (for tests)")
+    bench.set_defaults(run=_bench)
+    return parser
+
+
+def ScenarioPath(name: str) -> Path:
+    """A scenario file from a path or a shipped scenario's name (``virtual_rcm``)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    shipped = DIAGRAMS_DIR / (name if name.endswith(".yaml") else f"{name}.yaml")
+    if shipped.is_file():
+        return shipped
+    return path
+
+
+def _simulate(args) -> int:
+    from vf_drake.metrics import FormatMetrics
+    from vf_drake.scenario import LoadScenario
+    from vf_drake.simulation import Kinematics, RunScenario
+
+    scenario = LoadScenario(
+        ScenarioPath(args.scenario),
+        duration=args.duration,
+        control_period=args.control_period,
+    )
+    if args.plant:
+        scenario.plant.mode = args.plant
+    if args.input:
+        scenario.input.source = args.input
+    meshcat = None
+    if args.meshcat or args.record:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    result = RunScenario(
+        scenario,
+        trials=args.trials,
+        seed=args.seed,
+        meshcat=meshcat,
+        record=args.record,
+        log_path=args.log,
+        realtime_rate=1.0 if args.meshcat else 0.0,
+    )
+    if args.metrics:
+        Path(args.metrics).write_text(json.dumps(result.metrics, indent=2) + "\n")
+    if args.plot:
+        sim = result.simulations[0]
+        sim.task.plot(result.logs, Kinematics(sim.model.plant), args.plot)
+    if not args.quiet:
+        print(FormatMetrics(result.metrics))
+    return 0
+
+
+def _list(args) -> int:
+    from vf_drake.scenario import LoadScenario
+
+    for path in sorted(DIAGRAMS_DIR.glob("*.yaml")):
+        try:
+            scenario = LoadScenario(path)
+            line = scenario.description or type(scenario.task).__name__
+        except VfDrakeError as e:
+            line = f"(does not load: {e})"
+        print(f"{path.stem:<32} {line}")
+    return 0
+
+
+def _bench(args) -> int:
+    from vf_drake.bench import RunBench
+
+    return RunBench(json_path=args.json, quick=args.quick)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

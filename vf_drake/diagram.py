@@ -1,0 +1,275 @@
+"""MakeDiagram: from a scenario to the whole Diagram — robot, input, controller, loggers, view.
+
+::
+
+    SimulatedSurgeon ─ twist/wrench ─▶ input source ─ user_input, valid ─▶ VirtualFixtureController
+          ▲                                                                  │ joint_state_command
+          │ robot_state                      Sequencer ◀─ goal_errors ───────┤     ▼
+          └──────────────── robot (kinematic pass-through, or MultibodyPlant + PD servo)
+                                   │ state (+ encoder noise) ──▶ controller, loggers
+                                   └─▶ SceneGraph ─▶ MeshcatVisualizer, FixtureVisualizer
+
+Every system is named (``controller``, ``surgeon``, ``input``, ``robot``, ``plant``,
+``sequencer``, ``log.<signal>``), so ``diagram.GetSubsystemByName(...)`` finds it.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    GeometrySet,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+    SceneGraph,
+)
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import PdControllerGains
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+from vf_drake.controller import VirtualFixtureController
+from vf_drake.fixtures import JointLimits
+from vf_drake.inputs.sources import AddInputSource
+from vf_drake.inputs.surgeon import SimulatedSurgeon
+from vf_drake.kinematics import TaskFrame, joint_names
+from vf_drake.robot_systems import AddEncoderNoise, GravityCompensation, KinematicRobot
+from vf_drake.safety import SafetyLimits
+from vf_drake.scene import AddScene, InitialPositions
+from vf_drake.sequencer import Sequencer
+from vf_drake.tasks import MakeTask, TaskContext
+
+
+@dataclass
+class ControlModel:
+    """The controller's model of the world: a continuous plant of the whole scene at q0.
+
+    Attributes:
+        plant: Robot, tool and welded phantoms (registered with ``scene_graph``).
+        scene_graph: Its SceneGraph (for geometry queries).
+        scene: The model instances.
+        q0: The initial joint positions (rad or m).
+        task_frames: The scenario's task frames, by name.
+    """
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    scene: object
+    q0: np.ndarray
+    task_frames: dict
+
+
+def MakeControlModel(scenario) -> ControlModel:
+    """Builds the controller's plant from the scenario and resolves q0 and the task frames."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    scene = AddScene(plant, scenario)
+    q0 = InitialPositions(plant, scenario)
+    frames = {
+        f.name: TaskFrame(f.name, f.frame, f.offset.GetDeterministicValue(), axis_F=tuple(f.axis))
+        for f in scenario.task_frames
+    }
+    return ControlModel(plant, scene_graph, scene, q0, frames)
+
+
+@dataclass
+class Simulation:
+    """A built Diagram and the handles a runner needs.
+
+    Attributes:
+        diagram: The Diagram.
+        model: The controller's :class:`ControlModel`.
+        task: The :class:`~vf_drake.tasks.base.Task`.
+        controller: The :class:`~vf_drake.controller.VirtualFixtureController`.
+        loggers: Signal name → VectorLogSink (see :data:`vf_drake.logs.ARRAYS`).
+        visualizer: The MeshcatVisualizer, or None.
+        sim_plant: The dynamic plant, or None in kinematic mode.
+    """
+
+    diagram: object
+    model: ControlModel
+    task: object
+    controller: VirtualFixtureController
+    loggers: dict = field(default_factory=dict)
+    visualizer: object = None
+    sim_plant: object = None
+
+
+def MakeDiagram(scenario, *, meshcat=None, seed: int | None = None, input_source: str = ""):
+    """Returns the Diagram of ``scenario`` (see the module docstring).
+
+    Args:
+        scenario: A loaded :class:`~vf_drake.scenario.Scenario`.
+        meshcat: A ``pydrake.geometry.Meshcat`` to draw in, or None (no browser needed).
+        seed: The surgeon's seed; the scenario's by default.
+        input_source: Overrides ``scenario.input.source`` (``force``, ``joystick``,
+            ``master`` or ``script``).
+    """
+    return BuildSimulation(scenario, meshcat=meshcat, seed=seed, input_source=input_source).diagram
+
+
+def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Simulation:
+    """Like :func:`MakeDiagram`, and returns the :class:`Simulation` handles too."""
+    seed = scenario.seed if seed is None else seed
+    model = MakeControlModel(scenario)
+    plant = model.plant
+    n = plant.num_positions()
+    h = scenario.control_period
+    task = MakeTask(
+        scenario.task, TaskContext(plant, model.q0, model.task_frames, scenario.surgeon)
+    )
+
+    builder = DiagramBuilder()
+    safety = SafetyLimits(**vars(scenario.safety))
+    limits = JointLimits.FromPlant(
+        plant, rate_scale=scenario.robot.rate_scale, regularization=scenario.robot.regularization
+    )
+    controller = builder.AddNamedSystem(
+        "controller",
+        VirtualFixtureController(
+            plant,
+            phases=task.phases(),
+            control_period=h,
+            joint_limits=limits,
+            command_frame=task.command_frame(),
+            solver=scenario.solver,
+            safety=safety,
+        ),
+    )
+
+    robot_state, scene_graph, sim_plant = _AddRobot(builder, scenario, controller, n)
+    measured = robot_state
+    if scenario.noise.encoder > 0:
+        measured, _ = AddEncoderNoise(builder, robot_state, n, scenario.noise.encoder, h)
+    builder.Connect(measured, controller.GetInputPort("robot_state"))
+
+    surgeon = builder.AddNamedSystem(
+        "surgeon", SimulatedSurgeon(task, plant, scenario.surgeon, seed=seed)
+    )
+    builder.Connect(robot_state, surgeon.GetInputPort("robot_state"))
+    source = input_source or scenario.input.source
+    user_input, valid, relax = AddInputSource(
+        builder, source, scenario, surgeon, plant, task, robot_state, meshcat=meshcat, seed=seed
+    )
+    builder.Connect(user_input, controller.GetInputPort("user_input"))
+    builder.Connect(valid, controller.GetInputPort("user_input_valid"))
+    if relax is not None:
+        builder.Connect(relax, controller.GetInputPort("relax"))
+
+    phases = task.phases()
+    if len(phases) > 1:
+        sequencer = builder.AddNamedSystem("sequencer", Sequencer(phases, period=h))
+        builder.Connect(
+            controller.GetOutputPort("goal_errors"), sequencer.GetInputPort("goal_errors")
+        )
+        phase = sequencer.GetOutputPort("phase")
+        builder.Connect(phase, controller.GetInputPort("phase"))
+        builder.Connect(phase, surgeon.GetInputPort("phase"))
+    else:
+        phase = builder.AddNamedSystem("phase", ConstantVectorSource([0.0])).get_output_port()
+
+    signals = {
+        "state": measured,
+        "q_cmd": controller.GetOutputPort("joint_position_command"),
+        "status": controller.GetOutputPort("status"),
+        "fixture_errors": controller.GetOutputPort("fixture_errors"),
+        "goal_errors": controller.GetOutputPort("goal_errors"),
+        "user_input": user_input,
+        "input_valid": valid,
+        "phase": phase,
+        "twist": surgeon.GetOutputPort("twist"),
+        "intent": surgeon.GetOutputPort("intent"),
+        "tremor": surgeon.GetOutputPort("tremor"),
+    }
+    loggers = {}
+    for name, port in signals.items():
+        logger = LogVectorOutput(port, builder, publish_period=h)
+        logger.set_name(f"log.{name}")
+        loggers[name] = logger
+
+    visualizer = None
+    if meshcat is not None:
+        from vf_drake.visualization import FixtureVisualizer
+
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+        )
+        view = builder.AddNamedSystem(
+            "fixture_visualizer",
+            FixtureVisualizer(meshcat, task, plant, phases=[p.name for p in phases]),
+        )
+        builder.Connect(robot_state, view.GetInputPort("robot_state"))
+        builder.Connect(phase, view.GetInputPort("phase"))
+
+    diagram = builder.Build()
+    diagram.set_name(scenario.name or "vf_drake")
+    return Simulation(diagram, model, task, controller, loggers, visualizer, sim_plant)
+
+
+def _AddRobot(builder, scenario, controller, n):
+    """Adds the simulated robot; returns (true state port, scene graph, dynamic plant or None)."""
+    if scenario.plant.mode == "kinematic":
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+        view_plant = MultibodyPlant(0.0)
+        view_plant.RegisterAsSourceForSceneGraph(scene_graph)
+        AddScene(view_plant, scenario)
+        robot = builder.AddNamedSystem("robot", KinematicRobot(n))
+        builder.Connect(
+            controller.GetOutputPort("joint_state_command"),
+            robot.GetInputPort("joint_state_command"),
+        )
+        to_pose = builder.AddNamedSystem(
+            "robot_pose", MultibodyPositionToGeometryPose(view_plant, input_multibody_state=True)
+        )
+        builder.Connect(robot.GetOutputPort("state"), to_pose.get_input_port())
+        builder.Connect(
+            to_pose.get_output_port(), scene_graph.get_source_pose_port(view_plant.get_source_id())
+        )
+        robot.view_plant = view_plant  # keeps the plant alive as long as the diagram
+        return robot.GetOutputPort("state"), scene_graph, None
+
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.plant.time_step)
+    plant.set_name("plant")
+    scene = AddScene(plant, scenario)
+    _ExcludePhantomContact(plant, scene_graph, scene)
+    gains = scenario.plant.pd
+    for index in plant.GetJointActuatorIndices(scene.robot):
+        actuator = plant.get_joint_actuator(index)
+        prismatic = actuator.joint().type_name() == "prismatic"
+        actuator.set_controller_gains(
+            PdControllerGains(
+                p=gains.prismatic_kp if prismatic else gains.revolute_kp,
+                d=gains.prismatic_kd if prismatic else gains.revolute_kd,
+            )
+        )
+    builder.Connect(
+        controller.GetOutputPort("joint_state_command"),
+        plant.get_desired_state_input_port(scene.robot),
+    )
+    if scenario.plant.gravity_compensation:
+        compensation = builder.AddNamedSystem("gravity_compensation", GravityCompensation(plant))
+        builder.Connect(plant.get_state_output_port(), compensation.get_input_port())
+        builder.Connect(compensation.get_output_port(), plant.get_actuation_input_port())
+    else:
+        zero = builder.AddNamedSystem("no_actuation", ConstantVectorSource(np.zeros(n)))
+        builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
+    if joint_names(plant) != joint_names(controller.problem.plant):
+        raise RuntimeError("the simulated and the controller's plants disagree on the joints")
+    return plant.get_state_output_port(), scene_graph, plant
+
+
+def _ExcludePhantomContact(plant, scene_graph, scene):
+    """Virtual fixtures shape motion; contact with the phantoms is not simulated."""
+    robot_bodies = plant.GetBodyIndices(scene.robot)
+    if scene.tool is not None:
+        robot_bodies += plant.GetBodyIndices(scene.tool)
+    phantom_bodies = [b for inst in scene.phantoms.values() for b in plant.GetBodyIndices(inst)]
+    if not phantom_bodies:
+        return
+    robot = GeometrySet([plant.GetBodyFrameIdOrThrow(b) for b in robot_bodies])
+    phantoms = GeometrySet([plant.GetBodyFrameIdOrThrow(b) for b in phantom_bodies])
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(robot, phantoms)
+    )

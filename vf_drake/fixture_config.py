@@ -1,0 +1,174 @@
+"""Fixtures described in YAML: one config type for every fixture, and its builder.
+
+A point, direction or normal may be given in any frame of the scene (``relative_to``),
+evaluated at the initial configuration; left empty, a point is the task frame's own initial
+position and a direction its initial axis, so the fixture starts satisfied.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vf_drake.errors import FixtureError, ModelError, ScenarioError, format_choices
+from vf_drake.fixtures import (
+    FollowInput,
+    Line,
+    MaintainDirection,
+    MoveAlongLine,
+    RotateAroundLine,
+    StayAbovePlane,
+    StayOnPoint,
+)
+
+FIXTURE_TYPES = {
+    "StayOnPoint": StayOnPoint,
+    "MaintainDirection": MaintainDirection,
+    "MoveAlongLine": MoveAlongLine,
+    "RotateAroundLine": RotateAroundLine,
+    "StayAbovePlane": StayAbovePlane,
+    "FollowInput": FollowInput,
+}
+
+
+@dataclass
+class FixtureConfig:
+    """One fixture of a scenario (SI units unless the key says ``_deg``).
+
+    Attributes:
+        type: One of :data:`FIXTURE_TYPES`.
+        name: Unique name.
+        frame: The task frame it acts on.
+        point: VF1's target, VF3's line point, VF5's plane point (m); see the module doc.
+        direction: VF2's target direction, VF3's and VF4's line direction.
+        normal: VF5's free-side normal.
+        relative_to: A frame of the scene in which point/direction/normal are expressed, at
+            the initial configuration; empty means the world.
+        angle_deg: VF4's angle γ between the frame axis and the line (deg).
+        tolerance: ε (m for positions, rad for angles); empty takes the fixture's default.
+        tolerance_deg: ε for angular fixtures, in degrees (instead of ``tolerance``).
+        on_plane_tolerance: VF5's ε₅ (m); empty means the half-space only.
+        representation: ``exact`` or ``polyhedral``.
+        facets: ``[n]`` (n-gon) or ``[n, m]`` (the paper's n×m sphere); empty = default.
+        recovery: ``approach`` or ``strict``.
+        weight: The objective weight.
+        hold_roll: VF2/VF4: bound the roll about the axis too (the paper's literal form).
+        components: FollowInput: ``all``, ``translation`` or ``rotation``.
+        correction_speed: m/s or rad/s; empty takes the default.
+    """
+
+    type: str = ""
+    name: str = ""
+    frame: str = ""
+    point: list[float] = field(default_factory=list)
+    direction: list[float] = field(default_factory=list)
+    normal: list[float] = field(default_factory=list)
+    relative_to: str = ""
+    angle_deg: float = 90.0
+    tolerance: float | None = None
+    tolerance_deg: float | None = None
+    on_plane_tolerance: float | None = None
+    representation: str = "exact"
+    facets: list[int] = field(default_factory=list)
+    recovery: str = "approach"
+    weight: float = 1.0
+    hold_roll: bool = False
+    components: str = "all"
+    correction_speed: float | None = None
+
+
+def BuildFixture(config: FixtureConfig, context, *, field_name: str):
+    """Builds the fixture ``config`` describes, with the task context's initial poses.
+
+    Raises:
+        ScenarioError: naming ``field_name`` and what is wrong.
+    """
+
+    def fail(message):
+        raise ScenarioError(f"field '{field_name}': {message}")
+
+    if config.type not in FIXTURE_TYPES:
+        fail(f"type must be {format_choices(FIXTURE_TYPES)}; got {config.type!r}")
+    if not config.name:
+        fail("a fixture needs a name")
+    frame = context.frame(config.frame, field=f"{field_name}.frame")
+    k0 = context.kinematics(frame)
+    try:
+        X = context.pose(config.relative_to) if config.relative_to else None
+    except ModelError as e:
+        fail(f"relative_to: {e}")
+
+    def point(default):
+        if not config.point:
+            return default
+        p = _vector(fail, "point", config.point)
+        return X @ p if X is not None else p
+
+    def direction(values, name, default):
+        if not values:
+            return default
+        d = _vector(fail, name, values)
+        return X.rotation() @ d if X is not None else d
+
+    common = dict(
+        weight=config.weight,
+        representation=config.representation,
+        recovery=config.recovery,
+    )
+    if config.facets:
+        common["facets"] = config.facets[0] if len(config.facets) == 1 else tuple(config.facets)
+    if config.correction_speed is not None:
+        common["correction_speed"] = config.correction_speed
+    tolerance = config.tolerance
+    if config.tolerance_deg is not None:
+        tolerance = math.radians(config.tolerance_deg)
+    if tolerance is not None:
+        common["tolerance"] = tolerance
+
+    kind = config.type
+    try:
+        if kind == "StayOnPoint":
+            return StayOnPoint(config.name, frame, point(k0.p_WF), **common)
+        if kind == "MaintainDirection":
+            d = direction(config.direction, "direction", k0.axis_W)
+            return MaintainDirection(config.name, frame, d, hold_roll=config.hold_roll, **common)
+        if kind == "MoveAlongLine":
+            d = direction(config.direction, "direction", None)
+            if d is None:
+                fail("MoveAlongLine needs a direction")
+            return MoveAlongLine(config.name, frame, Line(point(k0.p_WF), d), **common)
+        if kind == "RotateAroundLine":
+            d = direction(config.direction, "direction", None)
+            if d is None:
+                fail("RotateAroundLine needs a direction")
+            return RotateAroundLine(
+                config.name,
+                frame,
+                d,
+                angle=math.radians(config.angle_deg),
+                hold_roll=config.hold_roll,
+                **common,
+            )
+        if kind == "StayAbovePlane":
+            n = direction(config.normal, "normal", None)
+            if n is None:
+                fail("StayAbovePlane needs a normal")
+            common.pop("tolerance", None)
+            return StayAbovePlane(
+                config.name,
+                frame,
+                point(k0.p_WF),
+                n,
+                on_plane_tolerance=config.on_plane_tolerance,
+                **common,
+            )
+        return FollowInput(config.name, frame, components=config.components, weight=config.weight)
+    except FixtureError as e:
+        fail(str(e))
+
+
+def _vector(fail, name, values) -> np.ndarray:
+    v = np.asarray(values, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        fail(f"{name} must be 3 finite numbers; got {list(values)}")
+    return v

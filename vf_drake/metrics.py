@@ -1,0 +1,106 @@
+"""The metrics of a run, as written by ``--metrics`` (JSON) and printed as a table.
+
+Layout::
+
+    {"scenario", "trials", "ticks",
+     "tick_time_us": {"median", "p99"},
+     "status_counts": {REASON: count},             # every non-OK tick, by reason
+     "errors": {NAME: {"mean", "std", "max", "unit"}},
+     "values": {NAME: {"mean", "std", "max", "unit"}}}
+
+For each error, ``mean`` and ``std`` are across trials of each trial's mean (the paper reports
+five trials so), and ``max`` is the largest value over all ticks of all trials. Every fixture's
+error is included (mm or deg), with the task's own metrics.
+"""
+
+import math
+
+import numpy as np
+
+from vf_drake.safety import Status
+from vf_drake.tasks.base import Series
+
+
+def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
+    """Returns the metrics dict of the trials ``logs`` of ``scenario`` (see the module doc)."""
+    fixtures = {f.name: f for p in task.phases() for f in p.fixtures}
+    per_trial: list[dict] = []
+    for log in logs:
+        series = {}
+        for i, name in enumerate(log.meta.get("fixtures", [])):
+            column = log.fixture_errors[:, i]
+            column = np.abs(column[np.isfinite(column)])
+            rotation = getattr(fixtures.get(name), "acts_on", "translation") == "rotation"
+            series[f"fixture.{name}"] = (
+                Series(np.degrees(column), "deg") if rotation else Series(column * 1e3, "mm")
+            )
+        series.update(task.metrics(log, kinematics))
+        per_trial.append(series)
+    status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)
+    tick_us = np.concatenate([log.status[:, 2] for log in logs])
+    tick_us = tick_us[tick_us > 0]
+    counts = {}
+    for code in np.unique(status):
+        if code != Status.OK:
+            counts[Status(code).reason] = int(np.sum(status == code))
+    result = {
+        "scenario": scenario.name,
+        "trials": len(logs),
+        "ticks": int(sum(log.ticks for log in logs)),
+        "tick_time_us": {
+            "median": _float(np.median(tick_us)) if tick_us.size else None,
+            "p99": _float(np.percentile(tick_us, 99)) if tick_us.size else None,
+        },
+        "status_counts": counts,
+        "errors": {},
+        "values": {},
+    }
+    names = sorted({name for trial in per_trial for name in trial})
+    for name in names:
+        runs = [trial[name] for trial in per_trial if name in trial]
+        means = [float(np.mean(s.values)) for s in runs if np.size(s.values)]
+        peaks = [float(np.max(s.values)) for s in runs if np.size(s.values)]
+        if not means:
+            continue
+        result[runs[0].group][name] = {
+            "mean": _float(np.mean(means)),
+            "std": _float(np.std(means)),
+            "max": _float(max(peaks)),
+            "unit": runs[0].unit,
+        }
+    return result
+
+
+def FormatMetrics(metrics: dict) -> str:
+    """The metrics as a plain-text table, for the terminal."""
+    lines = [
+        f"scenario {metrics['scenario']}: {metrics['trials']} trial(s), {metrics['ticks']} ticks",
+        f"tick time: median {_fmt(metrics['tick_time_us']['median'])} µs, "
+        f"p99 {_fmt(metrics['tick_time_us']['p99'])} µs",
+    ]
+    counts = metrics["status_counts"]
+    lines.append(
+        "holds: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")
+    )
+    width = max((len(n) for g in ("errors", "values") for n in metrics[g]), default=10)
+    header = f"{'metric':<{width}}  {'mean':>10}  {'std':>10}  {'max':>10}  unit"
+    for group in ("errors", "values"):
+        if metrics[group]:
+            lines += ["", header, "-" * len(header)]
+            for name, m in metrics[group].items():
+                lines.append(
+                    f"{name:<{width}}  {_fmt(m['mean']):>10}  {_fmt(m['std']):>10}  "
+                    f"{_fmt(m['max']):>10}  {m['unit']}"
+                )
+    return "\n".join(lines)
+
+
+def _float(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _fmt(x) -> str:
+    if x is None:
+        return "-"
+    return f"{x:.4g}"

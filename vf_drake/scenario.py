@@ -1,0 +1,290 @@
+"""Typed scenarios: what a simulated run is, loaded from YAML with Drake's typed loader.
+
+A scenario names the robot (any model file: a ``package://`` URL or a path), its base pose and
+initial joint positions, the tool, the phantoms, the task frames, the task (a list of fixtures,
+or one of the applications), the input source, the control period, the plant mode, the noise,
+the duration and the seed. Every value is SI (m, rad, s) unless its key names another unit
+(``..._deg``, ``..._mm``).
+
+:func:`LoadScenario` reads a file with :func:`pydrake.common.yaml.yaml_load_typed` (a safe
+loader: no code runs from YAML) and checks every value; a bad file raises
+:class:`~vf_drake.errors.ScenarioError` naming the file, the field and the valid choices.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_load_typed
+
+from vf_drake.checks import non_negative, positive, vector
+from vf_drake.errors import ScenarioError, format_choices
+from vf_drake.inputs.config import InputConfig, SurgeonConfig
+from vf_drake.tasks import TaskConfig, task_config_names
+from vf_drake.tasks.fixture_list import FixtureListTask
+
+PLANT_MODES = ("kinematic", "dynamic")
+
+
+@dataclass
+class RobotConfig:
+    """The robot: its model file, where it stands and how it starts.
+
+    Attributes:
+        model: A ``package://`` URL or a file path (absolute, or relative to the scenario).
+        base_frame: The model's frame welded to the world at ``base_pose``.
+        base_pose: X_WBase.
+        initial_positions: Joint name → initial position (rad or m); others start at 0.
+        flange_frame: The frame the tool is welded to.
+        rate_scale: Factor on the model's joint velocity limits (the rate limits of eq. 22.6).
+        regularization: The W_q weight of every joint (§22.2.2; 1e-3 … 1e-9 in the paper).
+    """
+
+    model: str = "package://vf_drake/steady_hand/steady_hand.sdf"
+    base_frame: str = "base"
+    base_pose: Transform = field(default_factory=Transform)
+    initial_positions: dict[str, float] = field(default_factory=dict)
+    flange_frame: str = "tool_flange"
+    rate_scale: float = 1.0
+    regularization: float = 1e-4
+
+
+@dataclass
+class ToolConfig:
+    """The tool welded to the robot's flange; an empty ``model`` means no tool.
+
+    Attributes:
+        model: A ``package://`` URL or a file path.
+        body: The tool's body (or frame) welded to the flange with the identity pose.
+    """
+
+    model: str = "package://vf_drake/tools/straight_tool.sdf"
+    body: str = "tool"
+
+
+@dataclass
+class PhantomConfig:
+    """A phantom (or any fixed object) welded to the world.
+
+    Attributes:
+        model: A ``package://`` URL or a file path.
+        body: The body welded to the world; empty means the model's first body.
+        pose: X_WBody.
+    """
+
+    model: str = ""
+    body: str = ""
+    pose: Transform = field(default_factory=Transform)
+
+
+@dataclass
+class TaskFrameConfig:
+    """A task frame: a frame of the robot or tool, with an offset and an axis.
+
+    Attributes:
+        name: Its name, used by fixtures and metrics.
+        frame: A body or frame of the robot or tool, e.g. ``tool_tip``.
+        offset: X_PF, the task frame's pose in that frame.
+        axis: l̂ in the task frame (normalised), e.g. the tool axis [0, 0, 1].
+    """
+
+    name: str = ""
+    frame: str = ""
+    offset: Transform = field(default_factory=Transform)
+    axis: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0])
+
+
+@dataclass
+class PdGains:
+    """Joint PD gains of the dynamic plant's servo, per joint type (SI: N/m, N·s/m, N·m/rad)."""
+
+    prismatic_kp: float = 2.0e5
+    prismatic_kd: float = 2.0e3
+    revolute_kp: float = 2.0e3
+    revolute_kd: float = 40.0
+
+
+@dataclass
+class PlantConfig:
+    """How the robot moves.
+
+    Attributes:
+        mode: ``"kinematic"`` (the robot follows the command exactly) or ``"dynamic"`` (a
+            discrete MultibodyPlant with joint PD tracking and gravity compensation).
+        time_step: The dynamic plant's time step (s).
+        gravity_compensation: Feed the gravity torques forward (dynamic mode).
+        pd: The PD gains (dynamic mode).
+    """
+
+    mode: str = "kinematic"
+    time_step: float = 1e-3
+    gravity_compensation: bool = True
+    pd: PdGains = field(default_factory=PdGains)
+
+
+@dataclass
+class NoiseConfig:
+    """Measurement noise, standard deviations (SI), sampled each control period.
+
+    Attributes:
+        encoder: Joint position noise (rad or m) on the state the controller reads.
+    """
+
+    encoder: float = 0.0
+
+
+@dataclass
+class SafetyConfig:
+    """Overrides of :class:`vf_drake.safety.SafetyLimits` (see there for meanings)."""
+
+    max_input_speed: float = 0.1
+    max_input_angular_speed: float = 2.0
+    min_singular_value: float = 1e-3
+    bound_tolerance: float = 1e-6
+    max_residual_ratio: float = 1.0
+    relax_scale: float = 10.0
+
+
+@dataclass
+class Scenario:
+    """A simulated run. See the module docstring; every field has a default.
+
+    Attributes:
+        name: Short name (defaults to the file's stem).
+        description: One line for ``vf-drake list``.
+        robot, tool, phantoms, task_frames: The scene.
+        task: The fixtures (``!FixtureListTask``) or an application task.
+        surgeon: The simulated surgeon's intent, tremor, drift and aim error.
+        input: How the surgeon's motion reaches the controller: force sensor, joystick,
+            master robot or script.
+        control_period: h (s).
+        plant: Kinematic or dynamic, and the servo.
+        noise: Measurement noise.
+        safety: Thresholds of the hold checks.
+        solver: The Drake solver, by name.
+        duration: Simulated time of one trial (s).
+        seed: Random seed of the first trial; trial k uses seed + k.
+        trials: Number of trials.
+    """
+
+    name: str = ""
+    description: str = ""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    tool: ToolConfig = field(default_factory=ToolConfig)
+    phantoms: dict[str, PhantomConfig] = field(default_factory=dict)
+    task_frames: list[TaskFrameConfig] = field(default_factory=list)
+    task: TaskConfig = field(default_factory=FixtureListTask)
+    surgeon: SurgeonConfig = field(default_factory=SurgeonConfig)
+    input: InputConfig = field(default_factory=InputConfig)
+    control_period: float = 1e-3
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    solver: str = "clarabel"
+    duration: float = 10.0
+    seed: int = 0
+    trials: int = 1
+
+
+def ScenarioFolder(scenario) -> Path:
+    """The folder relative model paths resolve in: the scenario file's, or the working one."""
+    source = getattr(scenario, "source_path", "")
+    return Path(source).parent if source else Path.cwd()
+
+
+def LoadScenario(path, **overrides) -> Scenario:
+    """Loads and checks a scenario file.
+
+    Args:
+        path: The YAML file.
+        **overrides: Top-level fields to replace after loading (e.g. ``duration=1.0``).
+
+    Raises:
+        ScenarioError: The file is missing, is not valid YAML, does not match the schema, or
+            holds a value out of range; the message names the file and the field.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{path}: cannot be read ({e})") from None
+    scenario = LoadScenarioText(text, origin=str(path))
+    # Not a schema field, so YAML cannot set it: where relative model paths resolve.
+    scenario.source_path = str(path.resolve())
+    if not scenario.name:
+        scenario.name = path.stem
+    for key, value in overrides.items():
+        if value is not None:
+            setattr(scenario, key, value)
+    CheckScenario(scenario, origin=str(path))
+    return scenario
+
+
+def LoadScenarioText(text: str, *, origin: str = "<string>") -> Scenario:
+    """Parses scenario YAML text (no checks beyond the schema); see :func:`LoadScenario`."""
+    from vf_drake.yaml_errors import explain_yaml_error
+
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except Exception as e:  # the typed loader raises RuntimeError, ValueError, YAMLError, ...
+        raise ScenarioError(f"{origin}: {explain_yaml_error(e, text, Scenario)}") from None
+    return scenario
+
+
+def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
+    """Checks values the schema cannot (ranges, choices, references); raises ScenarioError."""
+
+    def fail(field_name, message):
+        raise ScenarioError(f"{origin}: field '{field_name}': {message}")
+
+    positive(fail, "control_period", scenario.control_period, upper=1.0)
+    positive(fail, "duration", scenario.duration, upper=24 * 3600.0)
+    positive(fail, "plant.time_step", scenario.plant.time_step, upper=0.1)
+    if scenario.plant.mode not in PLANT_MODES:
+        fail("plant.mode", f"must be {format_choices(PLANT_MODES)}; got {scenario.plant.mode!r}")
+    if not isinstance(scenario.trials, int) or not 1 <= scenario.trials <= 1000:
+        fail("trials", f"must be an integer from 1 to 1000; got {scenario.trials!r}")
+    if not isinstance(scenario.seed, int) or scenario.seed < 0:
+        fail("seed", f"must be an integer ≥ 0; got {scenario.seed!r}")
+    positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=10.0)
+    non_negative(fail, "robot.regularization", scenario.robot.regularization, upper=1.0)
+    non_negative(fail, "noise.encoder", scenario.noise.encoder, upper=0.01)
+    for name, value in dataclasses.asdict(scenario.plant.pd).items():
+        positive(fail, f"plant.pd.{name}", value, upper=1e9)
+    for name, value in dataclasses.asdict(scenario.safety).items():
+        check = non_negative if name == "min_singular_value" else positive
+        check(fail, f"safety.{name}", value)
+    from vf_drake.program import SOLVERS
+
+    if scenario.solver not in SOLVERS:
+        fail("solver", f"must be {format_choices(SOLVERS)}; got {scenario.solver!r}")
+    from vf_drake.scene import check_model_reference
+
+    base = ScenarioFolder(scenario)
+    check_model_reference(scenario.robot.model, "robot.model", origin, base)
+    if scenario.tool.model:
+        check_model_reference(scenario.tool.model, "tool.model", origin, base)
+    for key, phantom in scenario.phantoms.items():
+        check_model_reference(phantom.model, f"phantoms.{key}.model", origin, base)
+    names = [f.name for f in scenario.task_frames]
+    for i, frame in enumerate(scenario.task_frames):
+        if not frame.name or not frame.frame:
+            fail(f"task_frames[{i}]", "needs both 'name' and 'frame'")
+        if names.count(frame.name) > 1:
+            fail(f"task_frames[{i}].name", f"'{frame.name}' is used twice")
+        vector(fail, f"task_frames[{i}].axis", frame.axis, nonzero=True)
+    for joint, value in scenario.robot.initial_positions.items():
+        if not math.isfinite(value):
+            fail(f"robot.initial_positions.{joint}", f"must be finite; got {value!r}")
+    scenario.input.check(fail)
+    scenario.surgeon.check(fail)
+    scenario.task.check(fail, names)
+
+
+def scenario_task_names() -> list[str]:
+    """The YAML tags a scenario's ``task`` may carry, e.g. ``!VirtualRcmTask``."""
+    return task_config_names()

@@ -1,0 +1,171 @@
+"""The scene of a scenario in a MultibodyPlant: robot, tool and phantoms, welded in place.
+
+The same function builds every plant a run needs — the controller's model (continuous, for
+kinematics and geometry queries), the visualised kinematic robot, and the dynamic simulation —
+so their joints are the same joints in the same order.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+
+from vf_drake.errors import ModelError, ScenarioError, format_choices
+from vf_drake.kinematics import joint_names
+from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser
+
+
+@dataclass
+class Scene:
+    """The model instances a scenario added to a plant.
+
+    Attributes:
+        plant: The plant (finalized by :func:`AddScene`).
+        robot: The robot's model instance.
+        tool: The tool's model instance, or None.
+        phantoms: Phantom key (from the scenario) → model instance.
+    """
+
+    plant: MultibodyPlant
+    robot: ModelInstanceIndex
+    tool: ModelInstanceIndex | None
+    phantoms: dict
+
+
+def check_model_reference(ref: str, field: str, origin: str, base: Path) -> None:
+    """Raises ScenarioError unless ``ref`` names an existing model file, within its package."""
+    if not ref:
+        raise ScenarioError(f"{origin}: field '{field}': a model file or package:// URL is needed")
+    try:
+        path = model_path(ref, base)
+    except ModelError as e:
+        raise ScenarioError(f"{origin}: field '{field}': {e}") from None
+    if not path.is_file():
+        raise ScenarioError(f"{origin}: field '{field}': no model file at '{ref}' ({path})")
+
+
+def model_path(ref: str, base: Path) -> Path:
+    """Returns the file a model reference names.
+
+    ``package://vf_drake/...`` resolves inside ``models/`` and may not climb out of it; other
+    strings are file paths, relative to ``base`` (the scenario's folder) unless absolute.
+    """
+    if ref.startswith("package://"):
+        rest = ref[len("package://") :]
+        package, _, inner = rest.partition("/")
+        if package != PACKAGE_NAME:
+            raise ModelError(
+                f"unknown package '{package}' in '{ref}' (no network here); "
+                f"valid choices: '{PACKAGE_NAME}', or a file path"
+            )
+        root = MODELS_DIR.resolve()
+        path = (root / inner).resolve()
+        if root not in path.parents:
+            raise ModelError(f"'{ref}' escapes its package folder")
+        return path
+    if "://" in ref:
+        raise ModelError(f"'{ref}': only package://{PACKAGE_NAME}/... URLs and file paths work")
+    path = Path(ref)
+    return path if path.is_absolute() else (base / path)
+
+
+def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None = None) -> Scene:
+    """Adds the scenario's robot, tool and phantoms to ``plant``, welds them, and finalizes.
+
+    Raises:
+        ModelError: A model file does not parse, or a named frame or body is missing.
+    """
+    from vf_drake.scenario import ScenarioFolder
+
+    base = ScenarioFolder(scenario)
+    parser = MakeParser(plant, scene_graph)
+    parser.SetAutoRenaming(True)
+
+    robot = _add_model(parser, scenario.robot.model, base, "robot.model")
+    base_frame = _frame(plant, scenario.robot.base_frame, robot, "robot.base_frame")
+    plant.WeldFrames(plant.world_frame(), base_frame, _pose(scenario.robot.base_pose))
+
+    tool = None
+    if scenario.tool.model:
+        tool = _add_model(parser, scenario.tool.model, base, "tool.model")
+        flange = _frame(plant, scenario.robot.flange_frame, robot, "robot.flange_frame")
+        plant.WeldFrames(flange, _frame(plant, scenario.tool.body, tool, "tool.body"))
+
+    phantoms = {}
+    for key, phantom in scenario.phantoms.items():
+        instance = _add_model(parser, phantom.model, base, f"phantoms.{key}.model")
+        bodies = plant.GetBodyIndices(instance)
+        if phantom.body:
+            frame = _frame(plant, phantom.body, instance, f"phantoms.{key}.body")
+        elif bodies:
+            frame = plant.get_body(bodies[0]).body_frame()
+        else:
+            raise ModelError(f"phantoms.{key}: the model '{phantom.model}' has no body")
+        plant.WeldFrames(plant.world_frame(), frame, _pose(phantom.pose))
+        phantoms[key] = instance
+    plant.Finalize()
+    return Scene(plant, robot, tool, phantoms)
+
+
+def InitialPositions(plant: MultibodyPlant, scenario) -> np.ndarray:
+    """Returns q0 (rad or m): the plant's default positions with the scenario's overrides.
+
+    Raises:
+        ScenarioError: An unknown joint name (the valid names are listed) or a value outside
+            the joint's limits.
+    """
+    names = joint_names(plant)
+    q0 = plant.GetDefaultPositions().copy()
+    lower = plant.GetPositionLowerLimits()
+    upper = plant.GetPositionUpperLimits()
+    for joint, value in scenario.robot.initial_positions.items():
+        if joint not in names:
+            raise ScenarioError(
+                f"field 'robot.initial_positions.{joint}': no such joint; valid choices: "
+                f"{format_choices(names)}"
+            )
+        i = names.index(joint)
+        if not lower[i] <= value <= upper[i]:
+            raise ScenarioError(
+                f"field 'robot.initial_positions.{joint}': {value:g} is outside the joint's "
+                f"limits [{lower[i]:g}, {upper[i]:g}]"
+            )
+        q0[i] = value
+    return q0
+
+
+def _add_model(parser, ref: str, base: Path, field: str):
+    path = model_path(ref, base)
+    try:
+        instances = parser.AddModels(file_name=str(path))
+    except RuntimeError as e:
+        message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ModelError(f"{field}: '{ref}' does not load: {message}") from None
+    if not instances:
+        raise ModelError(f"{field}: '{ref}' holds no model")
+    return instances[0]
+
+
+def _frame(plant, name: str, instance, field: str):
+    if plant.HasFrameNamed(name, instance):
+        return plant.GetFrameByName(name, instance)
+    if plant.HasBodyNamed(name, instance):
+        return plant.GetBodyByName(name, instance).body_frame()
+    frames = sorted({plant.get_frame(i).name() for i in plant.GetFrameIndices(instance)} - {""})
+    raise ModelError(
+        f"{field}: no frame '{name}' in model '{plant.GetModelInstanceName(instance)}'; "
+        f"valid choices: {format_choices(frames)}"
+    )
+
+
+def _pose(transform) -> RigidTransform:
+    if transform.base_frame not in (None, "", "world"):
+        raise ScenarioError(
+            f"poses are given in the world frame; base_frame '{transform.base_frame}' "
+            "is not supported"
+        )
+    return transform.GetDeterministicValue()

@@ -1,0 +1,193 @@
+"""Run a scenario's trials: build, simulate with progress, log every tick, score.
+
+An interrupted run (Ctrl-C, or an exception in the middle) still writes the log of every tick
+simulated so far before the interruption propagates.
+"""
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+
+from vf_drake.diagram import BuildSimulation
+from vf_drake.kinematics import TaskFrameEvaluator, joint_names
+from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
+from vf_drake.metrics import ComputeMetrics
+
+#: Simulated seconds between progress updates (and chances to stop cleanly).
+CHUNK = 0.25
+
+
+@dataclass
+class RunResult:
+    """What :func:`RunScenario` produced.
+
+    Attributes:
+        logs: One :class:`~vf_drake.logs.TrialLog` per trial.
+        metrics: The metrics dict (the ``--metrics`` JSON).
+        simulations: The built :class:`~vf_drake.diagram.Simulation` of each trial.
+        wall_time: Wall-clock seconds per trial.
+    """
+
+    logs: list
+    metrics: dict
+    simulations: list = field(default_factory=list)
+    wall_time: list = field(default_factory=list)
+
+
+class Kinematics:
+    """``kinematics(frame, q)`` on the controller's plant, with one evaluator per frame."""
+
+    def __init__(self, plant):
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._evaluators = {}
+
+    def __call__(self, frame, q):
+        evaluator = self._evaluators.get(frame.name)
+        if evaluator is None:
+            evaluator = self._evaluators[frame.name] = TaskFrameEvaluator(self._plant, frame)
+        self._plant.SetPositions(self._context, q)
+        return evaluator.Calc(self._context)
+
+
+def RunScenario(
+    scenario,
+    *,
+    trials: int | None = None,
+    seed: int | None = None,
+    input_source: str = "",
+    meshcat=None,
+    record: str | None = None,
+    log_path: str | None = None,
+    progress: bool | None = None,
+    realtime_rate: float = 0.0,
+) -> RunResult:
+    """Simulates the scenario's trials (trial k uses seed + k) and computes the metrics.
+
+    Args:
+        scenario: A loaded :class:`~vf_drake.scenario.Scenario`.
+        trials, seed, input_source: Override the scenario's.
+        meshcat: Draw in this Meshcat (trial 0 only), or None.
+        record: With ``meshcat``, write a self-contained HTML replay of trial 0 here.
+        log_path: Write the logs (.npz) here, also when interrupted.
+        progress: Show a progress bar; by default when stderr is a terminal and the run is
+            longer than a few seconds of simulated time.
+        realtime_rate: Pace the simulation (1.0 = real time) for watching; 0 = as fast as
+            possible.
+    """
+    trials = scenario.trials if trials is None else trials
+    seed = scenario.seed if seed is None else seed
+    total = trials * scenario.duration
+    if progress is None:
+        progress = sys.stderr.isatty() and total > 3.0
+    bar = _progress_bar(total, scenario.name) if progress else None
+    logs, simulations, wall = [], [], []
+    try:
+        for k in range(trials):
+            view = meshcat if k == 0 else None
+            sim = BuildSimulation(scenario, meshcat=view, seed=seed + k, input_source=input_source)
+            simulations.append(sim)
+            start = time.perf_counter()
+            try:
+                log = _RunTrial(sim, scenario, seed + k, bar, view, record, realtime_rate)
+            except _InterruptedError as e:
+                logs.append(e.log)
+                raise e.__cause__ from None
+            logs.append(log)
+            wall.append(time.perf_counter() - start)
+    finally:
+        if bar is not None:
+            bar.close()
+        if log_path and logs:
+            SaveLogs(log_path, logs)
+    kinematics = Kinematics(simulations[0].model.plant)
+    metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics)
+    return RunResult(logs, metrics, simulations, wall)
+
+
+def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> TrialLog:
+    diagram = sim.diagram
+    context = diagram.CreateDefaultContext()
+    diagram.SetRandomContext(context, RandomGenerator(seed))
+    q0 = sim.model.q0
+    if sim.sim_plant is not None:
+        sim.sim_plant.SetPositions(sim.sim_plant.GetMyMutableContextFromRoot(context), q0)
+    sim.controller.SetInitialCommand(sim.controller.GetMyMutableContextFromRoot(context), q0)
+    simulator = Simulator(diagram, context)
+    simulator.set_target_realtime_rate(realtime_rate)
+    recording = meshcat is not None and record and sim.visualizer is not None
+    if recording:
+        sim.visualizer.StartRecording()
+    interrupted = None
+    try:
+        simulator.Initialize()
+        t = 0.0
+        while t < scenario.duration - 1e-12:
+            step = min(CHUNK, scenario.duration - t)
+            simulator.AdvanceTo(t + step)
+            t += step
+            if bar is not None:
+                bar.update(step)
+    except BaseException as e:  # keep every tick simulated so far, then re-raise
+        interrupted = e
+    log = _ExtractLog(sim, context, scenario, seed)
+    if interrupted is not None:
+        log.meta["interrupted"] = type(interrupted).__name__
+        raise _InterruptedError(log) from interrupted
+    if recording:
+        sim.visualizer.StopRecording()
+        sim.visualizer.PublishRecording()
+        Path(record).write_text(meshcat.StaticHtml())
+    return log
+
+
+class _InterruptedError(Exception):
+    """Carries the partial log of an interrupted trial up to RunScenario."""
+
+    def __init__(self, log):
+        super().__init__("interrupted")
+        self.log = log
+
+
+def _ExtractLog(sim, context, scenario, seed) -> TrialLog:
+    data = {}
+    times = None
+    for name, logger in sim.loggers.items():
+        log = logger.FindLog(context)
+        data[name] = log.data().T.copy()
+        if times is None or len(log.sample_times()) < len(times):
+            times = log.sample_times().copy()
+    k = len(times)
+    n = sim.model.plant.num_positions()
+    state = data.pop("state")[:k]
+    values = {
+        "t": times,
+        "q": state[:, :n],
+        "v": state[:, n:],
+        **{name: data[name][:k] for name in data},
+    }
+    for name in ("input_valid", "phase"):
+        values[name] = values[name][:, 0] if values[name].ndim == 2 else values[name]
+    meta = {
+        "scenario": scenario.name,
+        "seed": seed,
+        "control_period": scenario.control_period,
+        "plant_mode": scenario.plant.mode,
+        "fixtures": sim.controller.fixture_names(),
+        "joints": joint_names(sim.model.plant),
+        "phases": [p.name for p in sim.task.phases()],
+    }
+    return TrialLog(**{name: np.asarray(values[name]) for name in ARRAYS}, meta=meta)
+
+
+def _progress_bar(total: float, name: str):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, unit="sim s", desc=name, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s"
+    )

@@ -1,0 +1,129 @@
+"""Fixture geometry and the tool's trace in Meshcat.
+
+:func:`DrawVisual` draws one :class:`~vf_drake.tasks.base.Visual` (points, lines, polylines,
+planes, cones, circles). :class:`FixtureVisualizer` draws a task's visuals once, shows only the
+active phase's, names the phase in a read-only slider, and traces the command frame.
+"""
+
+import math
+
+import numpy as np
+from pydrake.geometry import Rgba, Sphere
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from vf_drake.geometry import perpendicular_basis, unit
+from vf_drake.kinematics import TaskFrameEvaluator
+
+ROOT = "/fixtures"
+
+
+def DrawVisual(meshcat, visual) -> str:
+    """Draws ``visual`` under ``/fixtures``; returns its Meshcat path."""
+    path = f"{ROOT}/{visual.name}"
+    rgba = Rgba(*visual.rgba)
+    points = np.asarray(visual.points, dtype=float).reshape(-1, 3)
+    if visual.kind == "point":
+        meshcat.SetObject(path, Sphere(visual.size), rgba)
+        meshcat.SetTransform(path, RigidTransform(points[0]))
+    elif visual.kind in ("line", "polyline"):
+        meshcat.SetLine(path, points.T, 2.0, rgba)
+    elif visual.kind == "circle":
+        meshcat.SetLine(path, _circle(points[0], visual.direction, visual.size).T, 2.0, rgba)
+    elif visual.kind == "plane":
+        vertices, faces = _square(points[0], visual.direction, visual.size)
+        meshcat.SetTriangleMesh(path, vertices.T, faces.T, rgba)
+    elif visual.kind == "cone":
+        vertices, faces = _cone(points[0], visual.direction, visual.size, visual.angle)
+        meshcat.SetTriangleMesh(path, vertices.T, faces.T, rgba)
+    else:
+        raise ValueError(f"unknown visual kind '{visual.kind}'")
+    return path
+
+
+def _circle(center, normal, radius, count=96):
+    B = perpendicular_basis(unit(normal))
+    theta = np.linspace(0.0, 2.0 * math.pi, count)
+    return center + radius * (np.cos(theta)[:, None] * B[:, 0] + np.sin(theta)[:, None] * B[:, 1])
+
+
+def _square(center, normal, half_width):
+    B = perpendicular_basis(unit(normal))
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    vertices = np.array([center + half_width * (a * B[:, 0] + b * B[:, 1]) for a, b in corners])
+    return vertices, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def _cone(apex, axis, length, angle, count=48):
+    axis = unit(axis)
+    rim = _circle(apex + length * math.cos(angle) * axis, axis, length * math.sin(angle), count)
+    vertices = np.vstack((apex, rim))
+    faces = np.array([[0, 1 + i, 1 + (i + 1) % count] for i in range(count)])
+    return vertices, faces
+
+
+class FixtureVisualizer(LeafSystem):
+    """Draws the task's fixture geometry, the active phase and the trace of the command frame.
+
+    .. pydrake_system::
+
+        name: FixtureVisualizer
+        input_ports:
+        - robot_state
+        - phase
+
+    Args:
+        meshcat: The Meshcat to draw in.
+        task: The task (its ``visuals`` and ``command_frame``).
+        plant: The controller's plant (kinematics of the traced frame).
+        phases: The phase names, for the "phase" read-out.
+        period: Redraw period (s).
+        trace_points: How many past positions the trace keeps.
+    """
+
+    def __init__(self, meshcat, task, plant, *, phases, period=1 / 30, trace_points=4000):
+        super().__init__()
+        self._meshcat = meshcat
+        self._task = task
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._traced = TaskFrameEvaluator(plant, task.command_frame())
+        self._phases = list(phases)
+        self._trace = []
+        self._trace_points = trace_points
+        self._paths = []
+        self._shown_phase = None
+        n = plant.num_positions()
+        self._n = n
+        self._state = self.DeclareVectorInputPort("robot_state", 2 * n)
+        self._phase = self.DeclareVectorInputPort("phase", 1)
+        self.DeclareInitializationPublishEvent(self._Draw)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._Update)
+
+    def _Draw(self, context):
+        self._meshcat.Delete(ROOT)
+        self._trace = []
+        self._paths = [(DrawVisual(self._meshcat, v), v.phase) for v in self._task.visuals()]
+        if len(self._phases) > 1 and "phase" not in self._meshcat.GetSliderNames():
+            self._meshcat.AddSlider("phase", 0, len(self._phases) - 1, 1, 0)
+        self._shown_phase = None
+        self._Update(context)
+
+    def _Update(self, context):
+        phase = round(self._phase.Eval(context)[0]) if self._phase.HasValue(context) else 0
+        if phase != self._shown_phase:
+            for path, only in self._paths:
+                self._meshcat.SetProperty(path, "visible", only is None or only == phase)
+            if len(self._phases) > 1:
+                self._meshcat.SetSliderValue("phase", phase)
+            self._shown_phase = phase
+        q = self._state.Eval(context)[: self._n]
+        self._plant.SetPositions(self._plant_context, q)
+        p = self._traced.Calc(self._plant_context).p_WF
+        if not self._trace or np.linalg.norm(p - self._trace[-1]) > 2e-5:
+            self._trace.append(p.copy())
+            self._trace = self._trace[-self._trace_points :]
+            if len(self._trace) > 1:
+                self._meshcat.SetLine(
+                    f"{ROOT}/trace", np.array(self._trace).T, 1.5, Rgba(1.0, 0.5, 0.0, 1.0)
+                )

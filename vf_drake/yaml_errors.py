@@ -1,0 +1,129 @@
+"""Turn a failure of Drake's typed YAML loader into a one-line message naming the field.
+
+``yaml_load_typed`` reports some errors without the field ("could not convert string to float:
+'abc'"). When it fails, the raw YAML is read again with PyYAML's safe loader (unknown ``!Tags``
+become mappings) and walked alongside the schema to find the first value that does not fit.
+"""
+
+import dataclasses
+import types
+import typing
+
+import yaml
+
+from vf_drake.errors import format_choices
+
+
+class _TaggedLoader(yaml.SafeLoader):
+    """A safe loader that keeps ``!Tag`` variant selectors as ``{'!': 'Tag', ...}``."""
+
+
+def _tagged(loader, suffix, node):
+    if isinstance(node, yaml.MappingNode):
+        value = loader.construct_mapping(node, deep=True)
+    elif isinstance(node, yaml.SequenceNode):
+        value = {"__items__": loader.construct_sequence(node, deep=True)}
+    else:
+        value = {"__scalar__": loader.construct_scalar(node)}
+    return {"!": suffix, **value}
+
+
+_TaggedLoader.add_multi_constructor("!", _tagged)
+
+
+def explain_yaml_error(error: Exception, text: str, schema) -> str:
+    """Returns ``"field 'a.b': <what is wrong>"`` for a failed load, or the loader's message."""
+    if isinstance(error, yaml.YAMLError):
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        return f"not valid YAML{where}: {problem}"
+    try:
+        raw = yaml.load(text, Loader=_TaggedLoader)
+    except yaml.YAMLError as e:
+        return explain_yaml_error(e, text, schema)
+    if raw is None:
+        raw = {}
+    found = _find_problem(raw, schema, "")
+    if found:
+        return found
+    first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return first_line
+
+
+def _find_problem(value, schema, path: str) -> str | None:
+    origin = typing.get_origin(schema)
+    args = typing.get_args(schema)
+    label = path or "(top level)"
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in args if a is not type(None)]
+        if value is None and type(None) in args:
+            return None
+        if len(options) == 1:
+            return _find_problem(value, options[0], path)
+        by_name = {o.__name__: o for o in options}
+        tag = value.get("!") if isinstance(value, dict) else None
+        if tag is None:
+            return _find_problem(value, options[0], path)
+        if tag not in by_name:
+            return (
+                f"field '{label}': unknown type tag '!{tag}'; valid choices: "
+                f"{format_choices('!' + n for n in by_name)}"
+            )
+        body = {k: v for k, v in value.items() if k != "!"}
+        return _find_problem(body, by_name[tag], path)
+    if origin is list:
+        if not isinstance(value, list):
+            return f"field '{label}': expected a list; got {_show(value)}"
+        for i, item in enumerate(value):
+            found = _find_problem(item, args[0], f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    if origin is dict:
+        if not isinstance(value, dict):
+            return f"field '{label}': expected a mapping; got {_show(value)}"
+        for key, item in value.items():
+            found = _find_problem(item, args[1], f"{path}.{key}" if path else str(key))
+            if found:
+                return found
+        return None
+    if dataclasses.is_dataclass(schema):
+        if not isinstance(value, dict):
+            return f"field '{label}': expected a mapping of {schema.__name__}; got {_show(value)}"
+        hints = typing.get_type_hints(schema)
+        known = [f.name for f in dataclasses.fields(schema)]
+        for key, item in value.items():
+            if key not in hints:
+                return (
+                    f"field '{path + '.' if path else ''}{key}': unknown field of "
+                    f"{schema.__name__}; valid choices: {format_choices(known)}"
+                )
+            found = _find_problem(item, hints[key], f"{path}.{key}" if path else key)
+            if found:
+                return found
+        return None
+    if schema is bool:
+        if not isinstance(value, bool):
+            return f"field '{label}': expected true or false; got {_show(value)}"
+        return None
+    if schema is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f"field '{label}': expected an integer; got {_show(value)}"
+        return None
+    if schema is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"field '{label}': expected a number; got {_show(value)}"
+        return None
+    if schema is str:
+        if not isinstance(value, str):
+            return f"field '{label}': expected a string; got {_show(value)}"
+        return None
+    return None  # a Drake schema type (e.g. Transform): its own message stands
+
+
+def _show(value) -> str:
+    if isinstance(value, dict) and "!" in value:
+        return f"a '!{value['!']}' value"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
