@@ -36,7 +36,6 @@ from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
 from vf_drake.kinematics import TaskFrame, joint_names
 from vf_drake.robot_systems import AddEncoderNoise, GravityCompensation, KinematicRobot
-from vf_drake.safety import SafetyLimits
 from vf_drake.scene import AddScene, InitialPositions
 from vf_drake.sequencer import Sequencer
 from vf_drake.tasks import MakeTask, TaskContext
@@ -122,7 +121,6 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     )
 
     builder = DiagramBuilder()
-    safety = SafetyLimits(**vars(scenario.safety))
     limits = JointLimits.FromPlant(
         plant, rate_scale=scenario.robot.rate_scale, regularization=scenario.robot.regularization
     )
@@ -135,7 +133,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
             joint_limits=limits,
             command_frame=task.command_frame(),
             solver=scenario.solver,
-            safety=safety,
+            safety=scenario.safety,
         ),
     )
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vf_drake.checks import non_negative, positive
 from vf_drake.errors import FixtureError
 
 
@@ -49,7 +50,7 @@ class Status(enum.IntEnum):
         return self in (Status.OK, Status.RELAXED)
 
 
-@dataclass(frozen=True)
+@dataclass
 class SafetyLimits:
     """Thresholds of the safety checks. Defaults suit a surgical robot moving ≲ 10 mm/s.
 
@@ -76,6 +77,13 @@ class SafetyLimits:
     relax_scale: float = 10.0
 
     def __post_init__(self):
+        def fail(name, message):
+            raise FixtureError(f"safety limits: {name} {message}")
+
+        self.check(fail)
+
+    def check(self, fail, prefix: str = "") -> None:
+        """Calls ``fail(field, message)`` on the first value out of range."""
         for name in (
             "max_input_speed",
             "max_input_angular_speed",
@@ -83,14 +91,8 @@ class SafetyLimits:
             "max_residual_ratio",
             "relax_scale",
         ):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise FixtureError(f"safety limits: {name} must be finite and > 0; got {value}")
-        if not (np.isfinite(self.min_singular_value) and self.min_singular_value >= 0):
-            raise FixtureError(
-                f"safety limits: min_singular_value must be finite and ≥ 0; "
-                f"got {self.min_singular_value}"
-            )
+            positive(fail, prefix + name, getattr(self, name))
+        non_negative(fail, prefix + "min_singular_value", self.min_singular_value)
 
 
 @dataclass

@@ -22,6 +22,7 @@ from pydrake.common.yaml import yaml_load_typed
 from vf_drake.checks import non_negative, positive, vector
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
+from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
 
@@ -136,18 +137,6 @@ class NoiseConfig:
 
 
 @dataclass
-class SafetyConfig:
-    """Overrides of :class:`vf_drake.safety.SafetyLimits` (see there for meanings)."""
-
-    max_input_speed: float = 0.1
-    max_input_angular_speed: float = 2.0
-    min_singular_value: float = 1e-3
-    bound_tolerance: float = 1e-6
-    max_residual_ratio: float = 1.0
-    relax_scale: float = 10.0
-
-
-@dataclass
 class Scenario:
     """A simulated run. See the module docstring; every field has a default.
 
@@ -181,7 +170,7 @@ class Scenario:
     control_period: float = 1e-3
     plant: PlantConfig = field(default_factory=PlantConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
-    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
     solver: str = "clarabel"
     duration: float = 10.0
     seed: int = 0
@@ -255,9 +244,7 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     non_negative(fail, "noise.encoder", scenario.noise.encoder, upper=0.01)
     for name, value in dataclasses.asdict(scenario.plant.pd).items():
         positive(fail, f"plant.pd.{name}", value, upper=1e9)
-    for name, value in dataclasses.asdict(scenario.safety).items():
-        check = non_negative if name == "min_singular_value" else positive
-        check(fail, f"safety.{name}", value)
+    scenario.safety.check(fail, "safety.")
     from vf_drake.program import SOLVERS
 
     if scenario.solver not in SOLVERS:
