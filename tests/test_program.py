@@ -32,10 +32,9 @@ def test_every_binding_names_its_fixture(arm, tip, tip_kinematics):
     prog = problem.programs[0].prog
     descriptions = [b.evaluator().get_description() for b in prog.GetAllCosts()]
     descriptions += [b.evaluator().get_description() for b in prog.GetAllConstraints()]
-    assert "pivot: objective" in descriptions
+    assert "objective: pivot, joint_regularization ‖W_q Δq‖²" in descriptions
     assert "pivot: cone bound" in descriptions
     assert "joint_limits: position and rate bounds" in descriptions
-    assert "joint_regularization: ‖W_q Δq‖²" in descriptions
 
 
 def test_program_is_built_once_and_only_updated(arm, tip, tip_kinematics):

@@ -48,6 +48,7 @@ class ControlModel:
     Attributes:
         plant: Robot, tool and welded phantoms (registered with ``scene_graph``).
         scene_graph: Its SceneGraph (for geometry queries).
+        diagram: The Diagram of the two, for fixtures that query geometry.
         scene: The model instances.
         q0: The initial joint positions (rad or m).
         task_frames: The scenario's task frames, by name.
@@ -58,6 +59,7 @@ class ControlModel:
     scene: object
     q0: np.ndarray
     task_frames: dict
+    diagram: object = None
 
 
 def MakeControlModel(scenario) -> ControlModel:
@@ -70,7 +72,9 @@ def MakeControlModel(scenario) -> ControlModel:
         f.name: TaskFrame(f.name, f.frame, f.offset.GetDeterministicValue(), axis_F=tuple(f.axis))
         for f in scenario.task_frames
     }
-    return ControlModel(plant, scene_graph, scene, q0, frames)
+    diagram = builder.Build()
+    diagram.set_name("control_model")
+    return ControlModel(plant, scene_graph, scene, q0, frames, diagram)
 
 
 @dataclass
@@ -134,6 +138,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
             command_frame=task.command_frame(),
             solver=scenario.solver,
             safety=scenario.safety,
+            diagram=model.diagram,
         ),
     )
 

@@ -85,7 +85,7 @@ class TaskFrameEvaluator:
         self._X_BF = X_BF
         self._p_BoFo_B = X_BF.translation().copy()
         self._R_BF = X_BF.rotation().matrix().copy()
-        self._axis_F = np.array(task_frame.axis_F)
+        self._axis_B = self._R_BF @ np.array(task_frame.axis_F)
         self._world = plant.world_frame()
 
     @property
@@ -94,10 +94,9 @@ class TaskFrameEvaluator:
 
     def Calc(self, plant_context) -> FrameKinematics:
         """Returns the frame's kinematics at the positions set in ``plant_context``."""
-        X_WB = self._plant.EvalBodyPoseInWorld(plant_context, self._body)
-        R_WB = X_WB.rotation().matrix()
-        p_WF = X_WB.translation() + R_WB @ self._p_BoFo_B
-        R_WF = R_WB @ self._R_BF
+        X_WB = self._plant.EvalBodyPoseInWorld(plant_context, self._body).GetAsMatrix34()
+        R_WB = X_WB[:, :3]
+        p_WF = X_WB[:, 3] + R_WB @ self._p_BoFo_B
         J_WF = self._plant.CalcJacobianSpatialVelocity(
             plant_context,
             JacobianWrtVariable.kV,
@@ -106,7 +105,7 @@ class TaskFrameEvaluator:
             self._world,
             self._world,
         )
-        return FrameKinematics(p_WF=p_WF, R_WF=R_WF, axis_W=R_WF @ self._axis_F, J_WF=J_WF)
+        return FrameKinematics(p_WF, R_WB @ self._R_BF, R_WB @ self._axis_B, J_WF)
 
 
 def _find_frame(plant, name: str, model_instance: str | None):

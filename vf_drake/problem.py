@@ -63,6 +63,23 @@ class Phase:
 
 
 @dataclass
+class TickContext:
+    """What a fixture that looks beyond its own frame may read during a tick.
+
+    Attributes:
+        plant: The controller's plant.
+        plant_context: Its context, at this tick's measured q.
+    """
+
+    plant: object
+    plant_context: object
+
+    def query_object(self):
+        """SceneGraph's QueryObject at this tick's q (geometry queries: signed distances)."""
+        return self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+
+
+@dataclass
 class TickResult:
     """The outcome of one tick.
 
@@ -92,6 +109,9 @@ class VirtualFixtureProblem:
         command_frame: The task frame whose spatial velocity the user's input commands;
             defaults to the first fixture's frame.
         solver, solver_options, safety: See :class:`~vf_drake.program.FixtureProgram`.
+        diagram: A built Diagram holding ``plant`` and the SceneGraph it is registered with
+            (as :func:`pydrake.multibody.plant.AddMultibodyPlantSceneGraph` makes). Needed by
+            fixtures that query geometry (``uses_geometry``); the problem owns a context of it.
     """
 
     def __init__(
@@ -105,6 +125,7 @@ class VirtualFixtureProblem:
         solver: str = "clarabel",
         solver_options: dict | None = None,
         safety: SafetyLimits | None = None,
+        diagram=None,
     ):
         if (fixtures is None) == (phases is None):
             raise FixtureError("give either fixtures or phases, not both and not neither")
@@ -157,7 +178,26 @@ class VirtualFixtureProblem:
             np.array([self._fixture_index[f.name] for f in p.fixtures]) for p in self.phases
         ]
         self.max_goals = max(len(p.goals) for p in self.phases)
-        self._context = plant.CreateDefaultContext()
+        if diagram is not None:
+            self._root_context = diagram.CreateDefaultContext()
+            self._context = plant.GetMyMutableContextFromRoot(self._root_context)
+        else:
+            self._root_context = None
+            self._context = plant.CreateDefaultContext()
+        needing = [f.name for f in self.fixtures if f.uses_geometry]
+        if needing and diagram is None:
+            raise FixtureError(
+                f"fixtures {needing} query geometry: give the problem the Diagram that holds "
+                "the plant and its SceneGraph (diagram=...)"
+            )
+        self._tick = TickContext(plant, self._context)
+        self._phase_evaluators = [
+            [(name, self._evaluators[name]) for name in names] for names in self._phase_frames
+        ]
+        self._phase_fixtures = [[(f, f.frame.name) for f in p.fixtures] for p in self.phases]
+        self._no_errors = np.full(len(self.fixtures), np.nan)
+        self._no_goals = np.zeros(self.max_goals)
+        self._zero6 = np.zeros(6)
 
     @property
     def num_joints(self) -> int:
@@ -187,38 +227,38 @@ class VirtualFixtureProblem:
         Returns:
             The :class:`TickResult`; ``report.dq`` is the step to command (zero on a hold).
         """
-        n = self.num_joints
-        zero = np.zeros(n)
-        errors = np.full(len(self.fixtures), np.nan)
-        goals = np.zeros(self.max_goals)
         if not 0 <= phase < len(self.phases):
-            report = TickReport(
-                Status.INPUT_INVALID, (), f"phase {phase} is not in 0..{len(self.phases) - 1}"
-            )
-            report.dq = zero
-            return TickResult(report, errors, goals, {})
+            message = f"phase {phase} is not in 0..{len(self.phases) - 1}"
+            return self._Held(Status.INPUT_INVALID, message)
         if not math.isfinite(float(q.sum())):
-            report = TickReport(
-                Status.NON_FINITE, (), "the measured joint positions are not finite"
-            )
-            report.dq = zero
-            return TickResult(report, errors, goals, {})
-        self.plant.SetPositions(self._context, q)
-        kinematics = {
-            name: self._evaluators[name].Calc(self._context) for name in self._phase_frames[phase]
-        }
+            return self._Held(Status.NON_FINITE, "the measured joint positions are not finite")
+        context = self._context
+        self.plant.SetPositions(context, q)
+        kinematics = {name: ev.Calc(context) for name, ev in self._phase_evaluators[phase]}
         V_user = np.asarray(V_user, dtype=float)
         user_ok = math.isfinite(float(V_user.sum()))
-        V_safe = V_user if user_ok else np.zeros(6)
-        p_WC = kinematics[self.command_frame.name].p_WF
-        omega = V_safe[:3]
-        fixtures = self.phases[phase].fixtures
+        V = V_user if user_ok else self._zero6
+        command = self.command_frame.name
+        turning = bool(V[:3].any())
+        p_WC = kinematics[command].p_WF
+        shifted = {}
         rows = []
-        for f in fixtures:
-            kin = kinematics[f.frame.name]
-            V_F = np.concatenate((omega, V_safe[3:] + cross3(omega, kin.p_WF - p_WC)))
-            rows.append(f.compute_rows(kin, V_F, period))
+        for fixture, frame in self._phase_fixtures[phase]:
+            kin = kinematics[frame]
+            V_F = shifted.get(frame)
+            if V_F is None:
+                V_F = V
+                if turning and frame != command:
+                    # The same rigid motion seen at this frame: v_F = v_C + ω × p_CF.
+                    V_F = V.copy()
+                    V_F[3:] += cross3(V[:3], kin.p_WF - p_WC)
+                shifted[frame] = V_F
+            if fixture.uses_geometry:
+                fixture.Prepare(self._tick)
+            rows.append(fixture.compute_rows(kin, V_F, period))
+        errors = self._no_errors.copy()
         errors[self._phase_columns[phase]] = [r.error for r in rows]
+        goals = self._no_goals.copy()
         for i, g in enumerate(self.phases[phase].goals):
             goals[i] = g.measure.error(kinematics[g.measure.frame.name])
 
@@ -226,14 +266,18 @@ class VirtualFixtureProblem:
         if report is None:
             scale = self.safety.relax_scale if relax else 1.0
             report = self.programs[phase].Solve(rows, q, period, tolerance_scale=scale)
-        report.dq = report.dq if report.status.moves else zero
         return TickResult(report, errors, goals, kinematics)
 
+    def _Held(self, status: Status, message: str) -> TickResult:
+        report = TickReport(status, (), message, np.zeros(self.num_joints))
+        return TickResult(report, self._no_errors.copy(), self._no_goals.copy(), {})
+
     def _input_check(self, V_user, user_ok, input_valid) -> TickReport | None:
+        zero = np.zeros(self.num_joints)
         if not input_valid:
-            return TickReport(Status.INPUT_INVALID, (), "the user input is invalid or stale")
+            return TickReport(Status.INPUT_INVALID, (), "the user input is invalid or stale", zero)
         if not user_ok:
-            return TickReport(Status.NON_FINITE, (), "the user input is not finite")
+            return TickReport(Status.NON_FINITE, (), "the user input is not finite", zero)
         speed = math.sqrt(float(V_user[3:] @ V_user[3:]))
         angular = math.sqrt(float(V_user[:3] @ V_user[:3]))
         if speed > self.safety.max_input_speed or angular > self.safety.max_input_angular_speed:
@@ -243,6 +287,7 @@ class VirtualFixtureProblem:
                 f"the user input asks for {speed:.3g} m/s and {angular:.3g} rad/s; limits are "
                 f"{self.safety.max_input_speed:g} m/s and "
                 f"{self.safety.max_input_angular_speed:g} rad/s",
+                zero,
             )
         return None
 

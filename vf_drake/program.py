@@ -31,7 +31,7 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
-from vf_drake.errors import SolverError, format_choices
+from vf_drake.errors import FixtureError, SolverError, format_choices
 from vf_drake.fixtures.base import Fixture, FixtureRows
 from vf_drake.fixtures.joint_limits import JointLimits
 from vf_drake.polyhedra import facets_for
@@ -48,7 +48,19 @@ SOLVERS = {
 
 #: Options under which each solver holds hard bounds to 1e-6 (checked after every solve anyway).
 #: OSQP at Drake's defaults violates bounds by up to 1e-3, so it is tightened and polished.
+#: Clarabel works in the program's scaled units (a bound of 0.1 mm is ~10 there), where 1e-6
+#: is ample; without refinement, equilibration and presolve it takes 5 iterations, not 8
+#: (50 µs instead of 72 µs on the virtual RCM), with the same step to 1e-12 m.
 DEFAULT_SOLVER_OPTIONS = {
+    "clarabel": {
+        "tol_gap_abs": 1e-6,
+        "tol_gap_rel": 1e-6,
+        "tol_feas": 1e-6,
+        "tol_ktratio": 1e-5,
+        "iterative_refinement_enable": False,
+        "equilibrate_enable": False,
+        "presolve_enable": False,
+    },
     "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": 1, "max_iter": 20000},
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
 }
@@ -69,14 +81,12 @@ _INFEASIBLE = {
 
 
 class _Slot:
-    """One fixture's bindings in the program and the buffers its coefficients go through."""
+    """One fixture's bound in the program and the buffers its coefficients go through."""
 
     def __init__(self, fixture: Fixture, prog, dq, n: int):
         self.fixture = fixture
-        self.weight = fixture.weight
-        self.cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), dq, is_convex=True)
-        self.cost.evaluator().set_description(f"{fixture.name}: objective")
         dim = fixture.bound_dimension
+        self.dim = dim
         self.facets = None
         if dim == 0:
             self.kind = "none"
@@ -84,6 +94,8 @@ class _Slot:
             return
         if fixture.bound_kind == "interval" or dim == 1:
             self.kind = "interval"
+            self.lb = np.zeros(dim)
+            self.ub = np.zeros(dim)
             self.bound = prog.AddLinearConstraint(
                 np.ones((dim, n)), -np.ones(dim), np.ones(dim), dq
             )
@@ -92,7 +104,7 @@ class _Slot:
             self.A = np.zeros((dim + 1, n))
             self.b = np.zeros(dim + 1)
             seed = np.vstack((np.zeros(n), np.ones((dim, n))))
-            self.bound = prog.AddLorentzConeConstraint(seed, np.r_[1.0, np.zeros(dim)], dq)
+            self.bound = prog.AddLorentzConeConstraint(seed, self.b + np.eye(dim + 1)[0], dq)
         else:
             self.kind = "facets"
             self.facets = facets_for(dim, fixture.facets)
@@ -100,6 +112,7 @@ class _Slot:
             self.neg_inf = np.full(k, -np.inf)
             self.bound = prog.AddLinearConstraint(np.ones((k, n)), self.neg_inf, np.ones(k), dq)
         self.bound.evaluator().set_description(f"{fixture.name}: {self.kind} bound")
+        self.evaluator = self.bound.evaluator()
 
     @property
     def num_rows(self) -> int:
@@ -110,11 +123,15 @@ class _Slot:
             return len(self.facets)
         if self.kind == "cone":
             return self.A.shape[0]
-        return self.fixture.bound_dimension
+        return self.dim
 
 
 class FixtureProgram:
     """The per-tick fixture problem, built once for a fixed set of fixtures.
+
+    The objective is one quadratic cost, Σ_i w_i ‖M_i Δq − t_i‖² + ‖W_q Δq‖², rebuilt from the
+    stacked rows each tick (one binding, described with every fixture's name); each fixture's
+    bound is its own binding, described with its name, so a hold can name who conflicts.
 
     Args:
         fixtures: The fixtures, in the order their rows will be passed to :meth:`Solve`. Names
@@ -147,12 +164,22 @@ class FixtureProgram:
         self.num_joints = n
         self.prog = MathematicalProgram()
         self.dq = self.prog.NewContinuousVariables(n, "dq")
+        self._objective = self.prog.AddQuadraticCost(np.eye(n), np.zeros(n), self.dq, True)
+        self._objective.evaluator().set_description(
+            "objective: " + ", ".join(names) + ", joint_regularization ‖W_q Δq‖²"
+        )
+        self._regularization = 2.0 * np.diag(joint_limits.regularization**2)
         self._slots = [_Slot(f, self.prog, self.dq, n) for f in self.fixtures]
+        offset = 0
+        for slot in self._slots:
+            slot.start, slot.stop = offset, offset + slot.dim
+            offset = slot.stop
+        self._bound_rows = offset
+        self._bounded = [s for s in self._slots if s.kind != "none"]
+        self._root_weights = [float(np.sqrt(f.weight)) for f in self.fixtures]
+        self._unit_weights = all(f.weight == 1.0 for f in self.fixtures)
         self._box = self.prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), self.dq)
         self._box.evaluator().set_description("joint_limits: position and rate bounds")
-        W2 = joint_limits.regularization**2
-        reg = self.prog.AddQuadraticCost(2.0 * np.diag(W2), np.zeros(n), self.dq, is_convex=True)
-        reg.evaluator().set_description("joint_regularization: ‖W_q Δq‖²")
         self.solver_name = solver
         self._solver, self._options = _make_solver(solver, solver_options, self._slots)
         self._result = MathematicalProgramResult()
@@ -186,7 +213,22 @@ class FixtureProgram:
         """
         n = self.num_joints
         zero = np.zeros(n)
-        if not _all_finite(rows, q):
+        # The objective's rows, each scaled by √w_i, stacked.
+        if self._unit_weights:
+            M = np.concatenate([r.objective_matrix for r in rows])
+            t = np.concatenate([r.objective_target for r in rows])
+        else:
+            M = np.concatenate([r.objective_matrix * w for r, w in zip(rows, self._root_weights)])
+            t = np.concatenate([r.objective_target * w for r, w in zip(rows, self._root_weights)])
+        C = np.concatenate([r.bound_matrix for r in rows])
+        d = np.concatenate([r.bound_offset for r in rows])
+        if C.shape[0] != self._bound_rows:
+            raise FixtureError(
+                f"fixtures returned {C.shape[0]} bound rows, their bound_dimension say "
+                f"{self._bound_rows}"
+            )
+        # One sum over everything: NaN and ±inf (and overflow of absurd values) all show up.
+        if not math.isfinite(float(M.sum() + t.sum() + C.sum() + d.sum() + q.sum())):
             bad = tuple(s.fixture.name for s, r in zip(self._slots, rows) if not _finite_rows(r))
             what = f"fixtures {list(bad)}" if bad else "the robot state"
             return TickReport(Status.NON_FINITE, bad, f"non-finite values from {what}", zero)
@@ -202,7 +244,22 @@ class FixtureProgram:
             )
 
         unit = SPEED_SCALE * period
-        radii = self._update(rows, q, period, tolerance_scale, 1.0 / unit)
+        inv_unit = 1.0 / unit
+        t_scaled = t * inv_unit
+        self._objective.evaluator().UpdateCoefficients(
+            2.0 * (M.T @ M) + self._regularization,
+            -2.0 * (t_scaled @ M),
+            float(t_scaled @ t_scaled),
+            True,
+        )
+        radii = [
+            self._update_bound(slot, r, tolerance_scale, inv_unit)
+            for slot, r in zip(self._slots, rows)
+        ]
+        lo, hi = self.joint_limits.step_bounds(q, period)
+        self._lo, self._hi = lo, hi
+        self._box.evaluator().set_bounds(lo * inv_unit, hi * inv_unit)
+
         start = time.perf_counter()
         try:
             self._solver.Solve(self.prog, None, self._options, self._result)
@@ -228,26 +285,7 @@ class FixtureProgram:
                 solve_time_us=solve_us,
             )
         dq = self._result.get_x_val() * unit
-        return self._check(rows, dq, radii, solve_us, tolerance_scale, unit)
-
-    def _update(self, rows, q, period, scale, inv_unit) -> list:
-        """Writes this tick's coefficients, in units of Δq/s, into the bindings.
-
-        Returns each slot's bound in SI units, for the checks after the solve.
-        """
-        radii = []
-        for slot, r in zip(self._slots, rows):
-            M = r.objective_matrix
-            t = r.objective_target * inv_unit
-            w2 = 2.0 * slot.weight
-            slot.cost.evaluator().UpdateCoefficients(
-                w2 * (M.T @ M), -w2 * (t @ M), slot.weight * float(t @ t), True
-            )
-            radii.append(self._update_bound(slot, r, scale, inv_unit))
-        lo, hi = self.joint_limits.step_bounds(q, period)
-        self._lo, self._hi = lo, hi
-        self._box.evaluator().set_bounds(lo * inv_unit, hi * inv_unit)
-        return radii
+        return self._check(rows, dq, radii, solve_us, tolerance_scale, unit, M, t, C @ dq + d)
 
     def _update_bound(self, slot, r, scale, inv_unit):
         """Writes one slot's bound; returns (bound in SI, the violation the check accepts).
@@ -256,44 +294,54 @@ class FixtureProgram:
         check accepts only 1 % of ``bound_tolerance``, so solver slack cannot ratchet the error
         up tick after tick.
         """
+        tol = self.safety.bound_tolerance
+        kind = slot.kind
+        if kind == "none":
+            return None, tol
         fixture = slot.fixture
         C, d = r.bound_matrix, r.bound_offset
         approach = fixture.recovery == "approach"
-        tol = self.safety.bound_tolerance
-        if slot.kind == "none":
-            return None, tol
-        if slot.kind == "interval":
+        if kind == "interval":
             if fixture.bound_kind == "interval":
                 lo, hi = fixture.interval()
                 # Relaxing widens the on-plane band (hi) but never lets the plane be crossed.
-                lo = np.full_like(d, lo)
-                hi = np.full_like(d, hi * scale)
+                hi = hi * scale
             else:
-                radius = fixture.tolerance * scale
-                lo = np.full_like(d, -radius)
-                hi = np.full_like(d, radius)
+                hi = fixture.tolerance * scale
+                lo = -hi
+            if slot.dim == 1:  # the common case, in Python floats: no small-array overhead
+                d0 = float(d[0])
+                if approach and not lo <= d0 <= hi:
+                    lo, hi = min(lo, d0), max(hi, d0)
+                    tol = RATCHET_FRACTION * tol
+                slot.lb[0] = (lo - d0) * inv_unit
+                slot.ub[0] = (hi - d0) * inv_unit
+                slot.evaluator.UpdateCoefficients(C, slot.lb, slot.ub)
+                return (lo, hi), tol
+            lo = np.full(slot.dim, lo)
+            hi = np.full(slot.dim, hi)
             if approach and (np.any(d < lo) or np.any(d > hi)):
                 lo = np.minimum(lo, d)
                 hi = np.maximum(hi, d)
                 tol = RATCHET_FRACTION * tol
-            slot.bound.evaluator().UpdateCoefficients(C, (lo - d) * inv_unit, (hi - d) * inv_unit)
+            slot.evaluator.UpdateCoefficients(C, (lo - d) * inv_unit, (hi - d) * inv_unit)
             return (lo, hi), tol
         radius = fixture.tolerance * scale
-        if slot.kind == "cone":
+        if kind == "cone":
             current = math.sqrt(float(d @ d))
-            slot.A[1:] = C
-            slot.b[1:] = d * inv_unit
         else:
             Fd = slot.facets @ d
-            current = float(np.max(Fd))
+            current = float(Fd.max())
         if approach and current > radius:
             radius = current
             tol = RATCHET_FRACTION * tol
-        if slot.kind == "cone":
+        if kind == "cone":
+            slot.A[1:] = C
             slot.b[0] = radius * inv_unit
-            slot.bound.evaluator().UpdateCoefficients(slot.A, slot.b)
+            slot.b[1:] = d * inv_unit
+            slot.evaluator.UpdateCoefficients(slot.A, slot.b)
         else:
-            slot.bound.evaluator().UpdateCoefficients(
+            slot.evaluator.UpdateCoefficients(
                 slot.facets @ C, slot.neg_inf, (radius - Fd) * inv_unit
             )
         return radius, tol
@@ -310,15 +358,20 @@ class FixtureProgram:
             if k == 0:
                 continue
             if k == 1:
-                if float(C[0] @ C[0]) < limit2:
-                    bad.append(slot.fixture.name)
-                continue
-            G = C @ C.T
-            trace = float(np.trace(G))
-            # σ_min² ≥ det(G)/trace(G)^(k−1): a cheap sufficient test before the exact one.
-            if trace > 0 and np.linalg.det(G) / trace ** (k - 1) >= limit2:
-                continue
-            if np.linalg.eigvalsh(G)[0] < limit2:
+                row = C[0]
+                smallest = float(row @ row)
+            elif k == 2:
+                G = C @ C.T
+                a, b, c = G[0, 0], G[0, 1], G[1, 1]
+                smallest = 0.5 * (a + c) - math.hypot(0.5 * (a - c), b)
+            else:
+                G = C @ C.T
+                trace = G[0, 0] + G[1, 1] + G[2, 2]
+                # σ_min² ≥ det(G)/trace(G)^(k−1): a cheap sufficient test before the exact one.
+                if trace > 0 and _det3(G) >= limit2 * trace * trace:
+                    continue
+                smallest = np.linalg.eigvalsh(G)[0]
+            if smallest < limit2:
                 bad.append(slot.fixture.name)
         return tuple(bad)
 
@@ -329,18 +382,16 @@ class FixtureProgram:
             if slot.kind != "none" and _bound_violation(slot, r.bound_offset, bound) > tol:
                 culprits.append(slot.fixture.name)
         if not culprits:
-            culprits = [s.fixture.name for s in self._slots if s.kind != "none"]
+            culprits = [s.fixture.name for s in self._bounded]
         return tuple(culprits)
 
-    def _check(self, rows, dq, radii, solve_us, scale, unit) -> TickReport:
+    def _check(self, rows, dq, radii, solve_us, scale, unit, M, t, e) -> TickReport:
+        """Checks the step against every bound and the objective; e = C Δq + d, stacked."""
         n = self.num_joints
         zero = np.zeros(n)
         tol = self.safety.bound_tolerance
-        if (
-            not np.all(np.isfinite(dq))
-            or np.any(dq < self._lo - tol)
-            or np.any(dq > self._hi + tol)
-        ):
+        # NaN fails the comparison, so a non-finite step is caught here too.
+        if not float(np.maximum(self._lo - dq, dq - self._hi).max()) <= tol:
             return TickReport(
                 Status.SOLUTION_TOO_LARGE,
                 ("joint_limits",),
@@ -348,18 +399,14 @@ class FixtureProgram:
                 zero,
                 solve_time_us=solve_us,
             )
-        violated = []
-        residual2 = 0.0
-        still2 = 0.0
-        for slot, r, (bound, slot_tol) in zip(self._slots, rows, radii):
-            if slot.kind != "none":
-                e = r.bound_matrix @ dq + r.bound_offset
-                if _bound_violation(slot, e, bound) > slot_tol:
-                    violated.append(slot.fixture.name)
-            res = r.objective_matrix @ dq - r.objective_target
-            residual2 += slot.weight * float(res @ res)
-            still2 += slot.weight * float(r.objective_target @ r.objective_target)
-        residual = math.sqrt(residual2)
+        violated = [
+            slot.fixture.name
+            for slot, (bound, slot_tol) in zip(self._slots, radii)
+            if slot.kind != "none"
+            and _bound_violation(slot, e[slot.start : slot.stop], bound) > slot_tol
+        ]
+        res = M @ dq - t
+        residual = math.sqrt(float(res @ res))
         if violated:
             return TickReport(
                 Status.BOUND_VIOLATED,
@@ -370,7 +417,7 @@ class FixtureProgram:
                 solve_us,
             )
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap.
-        if residual > self.safety.max_residual_ratio * math.sqrt(still2) + 1e-3 * unit:
+        if residual > self.safety.max_residual_ratio * math.sqrt(float(t @ t)) + 1e-3 * unit:
             worst = max(
                 zip(self._slots, rows),
                 key=lambda sr: float(
@@ -386,35 +433,39 @@ class FixtureProgram:
                 solve_us,
             )
         status = Status.RELAXED if scale > 1.0 else Status.OK
-        return TickReport(status, (), "", dq.copy(), residual, solve_us)
+        return TickReport(status, (), "", dq, residual, solve_us)
+
+
+def _det3(G) -> float:
+    return float(
+        G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
+        - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
+        + G[0, 2] * (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0])
+    )
 
 
 def _bound_violation(slot: _Slot, e: np.ndarray, bound) -> float:
     """How far the bounded error e lies outside its bound (≥ 0)."""
     if slot.kind == "interval":
         lo, hi = bound
-        return float(max(np.max(lo - e), np.max(e - hi), 0.0))
+        if slot.dim == 1:
+            e0 = float(e[0])
+            return max(float(lo) - e0, e0 - float(hi), 0.0)
+        return float(max((lo - e).max(), (e - hi).max(), 0.0))
     if slot.kind == "cone":
         return max(0.0, math.sqrt(float(e @ e)) - bound)
-    return max(0.0, float(np.max(slot.facets @ e)) - bound)
-
-
-def _row_sum(r: FixtureRows) -> float:
-    return float(
-        r.objective_matrix.sum()
-        + r.objective_target.sum()
-        + r.bound_matrix.sum()
-        + r.bound_offset.sum()
-    )
+    return max(0.0, float((slot.facets @ e).max()) - bound)
 
 
 def _finite_rows(r: FixtureRows) -> bool:
-    return math.isfinite(_row_sum(r))
-
-
-def _all_finite(rows, q) -> bool:
-    # One sum over everything: NaN and ±inf (and overflow of absurd values) all show up.
-    return math.isfinite(float(q.sum()) + sum(_row_sum(r) for r in rows))
+    return math.isfinite(
+        float(
+            r.objective_matrix.sum()
+            + r.objective_target.sum()
+            + r.bound_matrix.sum()
+            + r.bound_offset.sum()
+        )
+    )
 
 
 def _make_solver(name: str, options: dict | None, slots):

@@ -95,9 +95,9 @@ class SafetyLimits:
         non_negative(fail, prefix + "min_singular_value", self.min_singular_value)
 
 
-@dataclass
+@dataclass(frozen=True)
 class TickReport:
-    """What one tick decided and why.
+    """What one tick decided and why. Immutable: a report is shared, never copied.
 
     Attributes:
         status: The tick's :class:`Status`.
@@ -114,6 +114,13 @@ class TickReport:
     dq: np.ndarray = field(default_factory=lambda: np.zeros(0))
     residual: float = 0.0
     solve_time_us: float = 0.0
+
+    def __post_init__(self):
+        self.dq.flags.writeable = False
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state by deepcopy each tick; an immutable report can be shared.
+        return self
 
     @property
     def moves(self) -> bool:
