@@ -149,3 +149,21 @@ def test_non_finite_initial_state_is_refused(arm, line):
     context = _fixed(c, np.full(7, np.nan), np.zeros(6))
     with pytest.raises(FixtureError, match="initial robot state is not finite"):
         Simulator(c, context).Initialize()
+
+
+def test_a_late_tick_holds_and_the_next_on_time_tick_moves(arm, line):
+    c = _controller(arm, line)
+    context = _fixed(c, Q0, PUSH)
+    simulator = Simulator(c, context)
+    simulator.AdvanceTo(2.5 * H)  # ticks at 0, h, 2h
+    assert c.GetOutputPort("status").Eval(context)[0] == Status.OK
+    # The loop overran: the clock jumps, and the next tick comes at 8h, 6 periods late.
+    context.SetTime(7.5 * H)
+    simulator.Initialize()  # Drake asks for it after a time jump; the tick state survives
+    simulator.AdvanceTo(8.5 * H)
+    report = c.GetOutputPort("status_report").Eval(context)
+    assert report.status == Status.LATE_TICK, report
+    assert report.message == "6 ms since the last tick (period 1 ms)"
+    np.testing.assert_array_equal(c.GetOutputPort("joint_state_command").Eval(context)[7:], 0)
+    simulator.AdvanceTo(9.5 * H)  # back on time
+    assert c.GetOutputPort("status").Eval(context)[0] == Status.OK

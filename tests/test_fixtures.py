@@ -17,6 +17,7 @@ from vf_drake import (
     Line,
     MaintainDirection,
     MoveAlongLine,
+    PassThroughPoint,
     RotateAroundLine,
     Status,
     StayAbovePlane,
@@ -81,6 +82,12 @@ def on_plane(frame, k, offset, **kw):
     return StayAbovePlane("vf5_on", frame, point, normal, on_plane_tolerance=EPS_P, **kw)
 
 
+def pass_through_point(frame, k, offset, **kw):
+    # The port 50 mm up the shaft from the tip, ``offset`` off the axis.
+    port = k.p_WF - 0.05 * k.axis_W + offset * perpendicular(k.axis_W)
+    return PassThroughPoint("port", frame, port, tolerance=EPS_P, **kw)
+
+
 # (id, builder, kwargs, inside offset, outside offset, tolerance)
 CASES = [
     ("vf1-exact", stay_on_point, {}, 0.5 * EPS_P, 20 * EPS_P, EPS_P),
@@ -130,6 +137,15 @@ CASES = [
     ),
     ("vf5", stay_above_plane, {}, -0.5 * EPS_P, 20 * EPS_P, 0.0),
     ("vf5-on-plane", on_plane, {}, 0.0, 20 * EPS_P, EPS_P),
+    ("port-exact", pass_through_point, {}, 0.5 * EPS_P, 20 * EPS_P, EPS_P),
+    (
+        "port-poly",
+        pass_through_point,
+        {"representation": "polyhedral"},
+        0.5 * EPS_P,
+        20 * EPS_P,
+        EPS_P,
+    ),
 ]
 IDS = [c[0] for c in CASES]
 
@@ -228,6 +244,8 @@ def _free_motion(fixture, k, tip_motion):
         return tip_motion[:3] @ k.axis_W
     if isinstance(fixture, StayAbovePlane):
         return tip_motion[3:] @ perpendicular(fixture.normal_W)
+    if isinstance(fixture, PassThroughPoint):  # sliding the shaft through the port
+        return tip_motion[3:] @ k.axis_W
     return tip_motion[:3] @ perpendicular(k.axis_W)  # StayOnPoint: rotations are free
 
 
@@ -241,6 +259,8 @@ def _free_input(fixture, k, magnitude):
         V[:3] = 20 * magnitude * k.axis_W
     elif isinstance(fixture, StayAbovePlane):
         V[3:] = magnitude * perpendicular(fixture.normal_W)
+    elif isinstance(fixture, PassThroughPoint):
+        V[3:] = magnitude * k.axis_W
     else:
         V[:3] = 20 * magnitude * perpendicular(k.axis_W)
     return V

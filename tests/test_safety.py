@@ -159,7 +159,9 @@ def test_status_reasons_and_motion():
 
 
 def test_safety_limits_are_validated():
-    with pytest.raises(FixtureError, match="safety limits: max_input_speed must be a finite number > 0; got -1"):
+    with pytest.raises(
+        FixtureError, match="safety limits: max_input_speed must be a finite number > 0; got -1"
+    ):
         SafetyLimits(max_input_speed=-1)
     with pytest.raises(FixtureError, match="min_singular_value must be a finite number ≥ 0"):
         SafetyLimits(min_singular_value=np.nan)

@@ -45,6 +45,11 @@ def _parser():
     simulate.add_argument("--plant", choices=("kinematic", "dynamic"), help="the plant mode")
     simulate.add_argument("--control-period", type=float, help="control period (s)")
     simulate.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
+    simulate.add_argument(
+        "--meshcat-host",
+        default="localhost",
+        help="where Meshcat listens (default localhost; 0.0.0.0 exposes it to the network)",
+    )
     simulate.add_argument("--record", metavar="FILE.html", help="write a Meshcat replay")
     simulate.add_argument("--log", metavar="FILE.npz", help="write every tick's log")
     simulate.add_argument("--metrics", metavar="FILE.json", help="write the metrics JSON")
@@ -89,9 +94,9 @@ def _simulate(args) -> int:
         scenario.input.source = args.input
     meshcat = None
     if args.meshcat or args.record:
-        from pydrake.geometry import StartMeshcat
+        from vf_drake.visualization import StartMeshcat
 
-        meshcat = StartMeshcat()
+        meshcat = StartMeshcat(args.meshcat_host)
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     result = RunScenario(
         scenario,

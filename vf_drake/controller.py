@@ -90,7 +90,8 @@ class VirtualFixtureController(LeafSystem):
         self._phase_port = self.DeclareVectorInputPort("phase", 1)
 
         self._command_state = self.DeclareDiscreteState(2 * n)
-        self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS) + 1)  # + hold latch
+        # status: STATUS_FIELDS, then the hold latch and the time of the last tick (−1: none).
+        self._status_state = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
         self._errors_state = self.DeclareDiscreteState(max(num_fixtures, 1))
         self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
         self._report_state = self.DeclareAbstractState(
@@ -134,14 +135,28 @@ class VirtualFixtureController(LeafSystem):
         if self._phase_port.HasValue(context):
             value = self._phase_port.Eval(context)[0]
             phase = round(value) if np.isfinite(value) else -1
-        result = self.problem.Solve(
-            q, user, self.control_period, phase=phase, relax=relax, input_valid=valid
-        )
-        report = result.report
-
         discrete = state.get_mutable_discrete_state()
         command = discrete.get_mutable_vector(self._command_state).get_mutable_value()
         status = discrete.get_mutable_vector(self._status_state).get_mutable_value()
+        now = context.get_time()
+        gap = now - status[5]
+        late = (
+            status[5] >= 0.0 and gap > self.problem.safety.late_tick_factor * self.control_period
+        )
+        status[5] = now
+        result = self.problem.Solve(
+            q, user, self.control_period, phase=phase, relax=relax, input_valid=valid and not late
+        )
+        report = result.report
+        if late:
+            # The step's linearisation and rate limits assume one period since the last tick.
+            report = TickReport(
+                Status.LATE_TICK,
+                (),
+                f"{gap * 1e3:.3g} ms since the last tick "
+                f"(period {self.control_period * 1e3:g} ms)",
+                np.zeros(n),
+            )
         if report.moves:
             command[:n] = q + report.dq
             command[n:] = report.dq / self.control_period

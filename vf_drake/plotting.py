@@ -31,34 +31,64 @@ def plot_fixture_errors(logs, path) -> None:
 
 
 def plot_virtual_rcm(task, logs, kinematics, path) -> None:
-    """Fig. 22.8: a shaft point's path against the desired circle, and the error profiles."""
+    """Fig. 22.8: a shaft point's path against the desired circle, and the error profiles.
+
+    Left (3-D, mm relative to P_t): trial 0's shaft point ``task.config.shaft_point`` up the
+    shaft against the circle it should follow (dots), the tip — the virtual RCM — at every tick,
+    the cone axis and the tool at a few instants. Right: the pivot error (mm) and the cone angle
+    error (deg) against time for every trial, on log scales, with ε dashed.
+
+    Args:
+        task: The :class:`~vf_drake.tasks.virtual_rcm.VirtualRcm` task.
+        logs: The trials' :class:`~vf_drake.logs.TrialLog`.
+        kinematics: ``kinematics(frame, q) -> FrameKinematics`` on the controller's plant.
+        path: The image file to write.
+    """
+    from vf_drake.geometry import perpendicular_basis
+
     log = logs[0]
     tips = [kinematics(task.tip, q) for q in log.q]
     offset = task.config.shaft_point
-    points = np.array([k.p_WF - offset * k.axis_W for k in tips])
-    d = task.direction_W
-    center = task.pivot_W - offset * math.cos(task.angle) * d
-    radius = offset * math.sin(task.angle)
-    a = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = a - d * (d @ a)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(d, e1)
-    theta = np.linspace(0, 2 * math.pi, 200)
-    metrics = task.metrics(log, kinematics)
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
-    rel = points - center
-    left.plot(rel @ e1 * 1e3, rel @ e2 * 1e3, lw=1.0, label="shaft point (robot)")
-    left.plot(radius * np.cos(theta) * 1e3, radius * np.sin(theta) * 1e3, "k:", label="desired")
-    left.set_aspect("equal")
-    left.set_xlabel("mm")
-    left.set_ylabel("mm")
-    left.set_title(f"shaft point {offset * 1e3:.0f} mm above the tip, seen along d̂")
-    left.legend(loc="upper right", fontsize=8)
-    right.plot(log.t, metrics["pivot_error"].values, label="pivot error (mm)")
-    twin = right.twinx()
-    twin.plot(log.t, metrics["cone_angle_error"].values, "C1", label="cone angle error (deg)")
-    right.set_xlabel("time (s)")
-    right.set_ylabel("pivot error (mm)")
-    twin.set_ylabel("cone angle error (deg)", color="C1")
-    right.set_title("error profiles")
+    origin = task.pivot_W
+    tip_mm = (np.array([k.p_WF for k in tips]) - origin) * 1e3
+    shaft_mm = tip_mm - offset * 1e3 * np.array([k.axis_W for k in tips])
+    center, normal, radius = task.desired_circle()
+    B = perpendicular_basis(normal).T  # two unit vectors ⊥ d̂
+    theta = np.linspace(0.0, 2.0 * math.pi, 72, endpoint=False)
+    circle_mm = (
+        center - origin + radius * (np.outer(np.cos(theta), B[0]) + np.outer(np.sin(theta), B[1]))
+    ) * 1e3
+
+    fig = plt.figure(figsize=(12, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.scatter(*circle_mm.T, s=6, color="k", label="desired shaft point")
+    ax.plot(*shaft_mm.T, lw=1.2, color="C0", label="shaft point (robot)")
+    ax.scatter(*tip_mm[:: max(len(tips) // 200, 1)].T, s=4, color="C3", label="tip (virtual RCM)")
+    axis_end = (center - origin) * 1e3 * 1.3
+    ax.plot(*np.vstack((np.zeros(3), axis_end)).T, "k--", lw=0.8, label="cone axis")
+    for i in np.linspace(0, len(tips) - 1, 9).astype(int):
+        ax.plot(*np.vstack((tip_mm[i], shaft_mm[i])).T, color="0.65", lw=0.7)
+    ax.set_box_aspect(np.ptp(np.vstack((circle_mm, shaft_mm, [[0.0, 0.0, 0.0]])), axis=0))
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title(f"shaft point {offset * 1e3:.0f} mm up the shaft; the tip stays on P_t")
+    ax.legend(loc="upper left", fontsize=7)
+
+    top = fig.add_subplot(2, 2, 2)
+    bottom = fig.add_subplot(2, 2, 4, sharex=top)
+    floor = 1e-7  # log scales: exact zeros drawn at the floor
+    for k, trial in enumerate(logs):
+        m = task.metrics(trial, kinematics)
+        pivot, cone = m["pivot_error"].values, m["cone_angle_error"].values
+        top.plot(trial.t, np.maximum(pivot, floor), lw=0.6, label=f"trial {k}: {pivot.mean():.1e}")
+        bottom.plot(trial.t, np.maximum(cone, floor), lw=0.6, label=f"{cone.mean():.1e}")
+    top.axhline(task.config.tolerance * 1e3, color="k", ls="--", lw=0.8, label="ε")
+    bottom.axhline(task.config.tolerance_deg, color="k", ls="--", lw=0.8, label="ε")
+    for a, label in ((top, "pivot error (mm)"), (bottom, "cone angle error (deg)")):
+        a.set_yscale("log")
+        a.set_ylabel(label)
+        a.legend(loc="lower right", fontsize=6, ncol=3, title="mean", title_fontsize=6)
+    top.set_title("error profiles (encoder kinematics)")
+    bottom.set_xlabel("time (s)")
     save(fig, path)

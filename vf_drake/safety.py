@@ -38,6 +38,8 @@ class Status(enum.IntEnum):
     BOUND_VIOLATED = 9
     #: The objective residual is larger than standing still would give: no appropriate solution.
     RESIDUAL_TOO_LARGE = 10
+    #: The tick came more than ``late_tick_factor`` periods after the last one (loop overrun).
+    LATE_TICK = 11
 
     @property
     def reason(self) -> str:
@@ -67,6 +69,8 @@ class SafetyLimits:
             so an optimal step has ratio ≤ 1; more means the solution is wrong. 1.0 by default.
         relax_scale: The factor on every fixture's tolerance while the user holds the relax
             action. 10 by default.
+        late_tick_factor: A tick later than this many control periods after the previous one
+            holds (the loop overran). 1.5 by default.
     """
 
     max_input_speed: float = 0.1
@@ -75,6 +79,7 @@ class SafetyLimits:
     bound_tolerance: float = 1e-6
     max_residual_ratio: float = 1.0
     relax_scale: float = 10.0
+    late_tick_factor: float = 1.5
 
     def __post_init__(self):
         def fail(name, message):
@@ -90,6 +95,7 @@ class SafetyLimits:
             "bound_tolerance",
             "max_residual_ratio",
             "relax_scale",
+            "late_tick_factor",
         ):
             positive(fail, prefix + name, getattr(self, name))
         non_negative(fail, prefix + "min_singular_value", self.min_singular_value)

@@ -8,7 +8,7 @@ active phase's, names the phase in a read-only slider, and traces the command fr
 import math
 
 import numpy as np
-from pydrake.geometry import Rgba, Sphere
+from pydrake.geometry import Meshcat, MeshcatParams, Rgba, Sphere
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
@@ -16,6 +16,19 @@ from vf_drake.geometry import perpendicular_basis, unit
 from vf_drake.kinematics import TaskFrameEvaluator
 
 ROOT = "/fixtures"
+
+#: Meshcat's host when none is given: this machine only. Drake's own default ("*") listens on
+#: every network interface, which exposes the robot's view to the whole network.
+DEFAULT_HOST = "localhost"
+
+
+def StartMeshcat(host: str = DEFAULT_HOST, port: int | None = None) -> Meshcat:
+    """Starts Meshcat listening on ``host`` (localhost by default) and a free port from 7000.
+
+    To reach it from another machine, pass ``host="0.0.0.0"`` (or the CLI's
+    ``--meshcat-host 0.0.0.0``) deliberately — anyone on the network can then watch.
+    """
+    return Meshcat(MeshcatParams(host=host, port=port))
 
 
 def DrawVisual(meshcat, visual) -> str:
@@ -74,7 +87,7 @@ class FixtureVisualizer(LeafSystem):
 
     Args:
         meshcat: The Meshcat to draw in.
-        task: The task (its ``visuals`` and ``command_frame``).
+        task: The task (its ``visuals`` and ``trace_frame``).
         plant: The controller's plant (kinematics of the traced frame).
         phases: The phase names, for the "phase" read-out.
         period: Redraw period (s).
@@ -87,7 +100,7 @@ class FixtureVisualizer(LeafSystem):
         self._task = task
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
-        self._traced = TaskFrameEvaluator(plant, task.command_frame())
+        self._traced = TaskFrameEvaluator(plant, task.trace_frame())
         self._phases = list(phases)
         self._trace = []
         self._trace_points = trace_points
@@ -102,6 +115,11 @@ class FixtureVisualizer(LeafSystem):
 
     def _Draw(self, context):
         self._meshcat.Delete(ROOT)
+        q = self._state.Eval(context)[: self._n]
+        self._plant.SetPositions(self._plant_context, q)
+        p = self._traced.Calc(self._plant_context).p_WF
+        # Look at the tool from the front right, close enough to see millimetres.
+        self._meshcat.SetCameraPose(p + np.array([0.45, -0.55, 0.25]), p)
         self._trace = []
         self._paths = [(DrawVisual(self._meshcat, v), v.phase) for v in self._task.visuals()]
         if len(self._phases) > 1 and "phase" not in self._meshcat.GetSliderNames():

@@ -138,6 +138,10 @@ class Task(ABC):
             phase: The active phase.
         """
 
+    def trace_frame(self) -> TaskFrame:
+        """The frame whose path Meshcat traces; the command frame by default."""
+        return self.command_frame()
+
     def intent_frames(self) -> list[TaskFrame]:
         """Frames whose kinematics :meth:`intent` needs; the command frame by default."""
         return [self.command_frame()]

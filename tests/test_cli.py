@@ -1,0 +1,104 @@
+"""The vf-drake command line: simulate (metrics, log, plot, record), list, and clear errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from vf_drake.cli import DIAGRAMS_DIR, main
+from vf_drake.logs import LoadLogs
+
+
+def test_simulate_writes_metrics_log_and_plot(tmp_path, capsys):
+    metrics, log, plot = tmp_path / "m.json", tmp_path / "l.npz", tmp_path / "p.png"
+    code = main(
+        [
+            "simulate",
+            "virtual_rcm",
+            "--duration",
+            "0.2",
+            "--trials",
+            "2",
+            "--metrics",
+            str(metrics),
+            "--log",
+            str(log),
+            "--plot",
+            str(plot),
+        ]
+    )
+    assert code == 0
+    m = json.loads(metrics.read_text())
+    assert set(m) >= {"scenario", "trials", "ticks", "tick_time_us", "status_counts", "errors"}
+    assert m["trials"] == 2 and m["ticks"] == 2 * 201
+    assert set(m["tick_time_us"]) == {"median", "p99"}
+    pivot = m["errors"]["pivot_error"]
+    assert set(pivot) == {"mean", "std", "max", "unit"} and pivot["unit"] == "mm"
+    assert pivot["max"] >= pivot["mean"] >= 0
+    logs = LoadLogs(log)
+    assert len(logs) == 2 and logs[0].ticks == 201
+    assert plot.stat().st_size > 10_000
+    table = capsys.readouterr().out
+    assert "pivot_error" in table and "tick time" in table
+
+
+def test_simulate_options_override_the_scenario(tmp_path):
+    metrics = tmp_path / "m.json"
+    code = main(
+        [
+            "simulate",
+            str(DIAGRAMS_DIR / "virtual_rcm.yaml"),
+            "--duration",
+            "0.1",
+            "--control-period",
+            "0.01",
+            "--plant",
+            "dynamic",
+            "--seed",
+            "3",
+            "--quiet",
+            "--metrics",
+            str(metrics),
+        ]
+    )
+    assert code == 0
+    assert json.loads(metrics.read_text())["ticks"] == 11
+
+
+def test_list_prints_one_line_per_scenario(capsys):
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    names = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
+    assert [line.split()[0] for line in lines] == names
+
+
+def test_bad_scenario_prints_one_line_and_exits_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("control_period: -1\n")
+    run = subprocess.run(
+        [sys.executable, "-m", "vf_drake.cli", "simulate", str(bad)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 2
+    assert "Traceback" not in run.stderr
+    assert run.stderr.strip().splitlines() == [
+        f"vf-drake: error: {bad}: field 'control_period': must be a finite number > 0; got -1.0"
+    ]
+
+
+def test_missing_scenario_is_a_clear_error(capsys):
+    assert main(["simulate", "no_such_scenario"]) == 2
+    assert "no_such_scenario: no such scenario file" in capsys.readouterr().err
+
+
+def test_log_of_a_run_has_every_tick_in_order(tmp_path):
+    log = tmp_path / "l.npz"
+    assert (
+        main(["simulate", "virtual_rcm", "--duration", "0.05", "--log", str(log), "--quiet"]) == 0
+    )
+    (trial,) = LoadLogs(log)
+    assert np.all(np.diff(trial.t) > 0)
+    assert trial.meta["fixtures"] == ["pivot", "cone"]

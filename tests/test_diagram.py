@@ -1,0 +1,100 @@
+"""MakeDiagram and RunScenario: every shipped scenario builds and runs in both plant modes."""
+
+import numpy as np
+import pytest
+
+from vf_drake.cli import DIAGRAMS_DIR
+from vf_drake.diagram import BuildSimulation, MakeDiagram
+from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import RunScenario
+
+SCENARIOS = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
+
+
+def _scenario(name, **overrides):
+    return LoadScenario(DIAGRAMS_DIR / f"{name}.yaml", **overrides)
+
+
+def test_diagram_has_named_systems_and_no_meshcat_by_default():
+    diagram = MakeDiagram(_scenario("virtual_rcm"))
+    names = {s.get_name() for s in diagram.GetSystems()}
+    assert {"controller", "surgeon", "robot", "log.state", "log.status"} <= names
+    assert not any("meshcat" in n.lower() for n in names)
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_scenario_runs_briefly_in_both_plant_modes(name, mode):
+    scenario = _scenario(name, trials=1)
+    h = scenario.control_period
+    scenario.duration = max(0.05, 3 * h)  # at least a few ticks, whatever the period
+    scenario.plant.mode = mode
+    result = RunScenario(scenario, progress=False)
+    log = result.logs[0]
+    assert log.ticks == pytest.approx(round(scenario.duration / h) + 1, abs=1)
+    assert np.all(np.isfinite(log.q))
+    m = result.metrics
+    assert m["scenario"] == name and m["trials"] == 1 and m["ticks"] == log.ticks
+    assert m["tick_time_us"]["median"] > 0
+    assert m["errors"], "a run reports errors"
+
+
+def test_kinematic_robot_follows_the_command_exactly():
+    result = RunScenario(_scenario("virtual_rcm", duration=0.05), progress=False)
+    log = result.logs[0]
+    np.testing.assert_allclose(log.q, log.q_cmd, atol=0.0)
+
+
+def test_dynamic_robot_tracks_the_command_closely():
+    scenario = _scenario("virtual_rcm", duration=0.3)
+    scenario.plant.mode = "dynamic"
+    log = RunScenario(scenario, progress=False).logs[0]
+    lag = np.max(np.abs(log.q - log.q_cmd), axis=0)
+    assert np.all(lag < 2e-3), lag
+    assert np.any(lag > 0), "a dynamic plant is not the command itself"
+
+
+def test_trials_use_consecutive_seeds_and_differ():
+    result = RunScenario(_scenario("virtual_rcm", duration=0.1), trials=2, seed=7, progress=False)
+    assert [log.meta["seed"] for log in result.logs] == [7, 8]
+    assert not np.allclose(result.logs[0].twist, result.logs[1].twist)
+    assert result.metrics["trials"] == 2
+
+
+LINE_SCENARIO = """
+description: push along a line
+task_frames: [{name: tip, frame: tool_tip}]
+task: !FixtureListTask
+  fixtures: [{type: MoveAlongLine, name: line, frame: tip, direction: [1, 0, 0]}]
+  velocity: [0.01, 0.0, 0.0]
+"""
+
+
+def test_fixture_geometry_is_drawn_in_meshcat(tmp_path):
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    record = tmp_path / "replay.html"
+    RunScenario(_scenario("virtual_rcm", duration=0.1), meshcat=meshcat, record=str(record))
+    assert meshcat.HasPath("/fixtures/pivot")
+    assert meshcat.HasPath("/fixtures/cone")
+    html = record.read_text()
+    assert html.startswith("<!DOCTYPE html>") and "meshcat" in html.lower()
+    assert len(html) > 10_000
+
+
+def test_the_tool_trace_is_drawn(tmp_path):
+    from pydrake.geometry import Meshcat
+
+    path = tmp_path / "line.yaml"
+    path.write_text(LINE_SCENARIO)
+    meshcat = Meshcat()
+    RunScenario(LoadScenario(path, duration=0.2), meshcat=meshcat, progress=False)
+    assert meshcat.HasPath("/fixtures/trace")
+
+
+def test_simulation_handles_expose_the_parts():
+    sim = BuildSimulation(_scenario("virtual_rcm"))
+    assert sim.controller.fixture_names() == ["pivot", "cone"]
+    assert sim.sim_plant is None and sim.visualizer is None
+    assert set(sim.loggers) >= {"state", "status", "fixture_errors", "user_input", "tremor"}

@@ -1,0 +1,301 @@
+"""The path-following task (§22.4.1): build, fixtures, intent, metrics, short runs, figures."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vf_drake import ScenarioError
+from vf_drake.cli import DIAGRAMS_DIR
+from vf_drake.diagram import MakeControlModel
+from vf_drake.kinematics import TaskFrameEvaluator
+from vf_drake.logs import TrialLog
+from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import Kinematics, RunScenario
+from vf_drake.tasks import MakeTask, TaskContext
+from vf_drake.tasks.path_following import PathFollowing, plot_loop_period_study
+
+EPS3 = 1e-4
+#: Long enough to take the first turn (16 mm along the path at 5 mm/s).
+THROUGH_FIRST_TURN = 4.0
+
+
+def _scenario(name="path_following", **overrides):
+    scenario = LoadScenario(DIAGRAMS_DIR / f"{name}.yaml", **overrides)
+    return scenario
+
+
+def _task(scenario) -> tuple[PathFollowing, object]:
+    model = MakeControlModel(scenario)
+    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
+    return MakeTask(scenario.task, context), model
+
+
+@pytest.fixture(scope="module")
+def steady_hand():
+    return _task(_scenario())
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Kinematic runs through the first turn at 1, 40 and 150 ms: period (s) → RunResult."""
+    results = {}
+    for h in (1e-3, 0.04, 0.15):
+        scenario = _scenario(duration=THROUGH_FIRST_TURN, control_period=h)
+        scenario.plant.mode = "kinematic"
+        results[h] = RunScenario(scenario, progress=False)
+    return results
+
+
+def test_task_builds_two_vf3_on_c1_and_c2_then_a_hold(steady_hand):
+    task, _ = steady_hand
+    follow, hold = task.phases()
+    assert [f.name for f in follow.fixtures] == ["tip_on_c1", "shaft_on_c2"]
+    assert [type(f).__name__ for f in follow.fixtures] == ["MoveAlongLine"] * 2
+    assert [f.frame.name for f in follow.fixtures] == ["tool_tip", "tool_shaft"]
+    assert all(f.tolerance == EPS3 for f in follow.fixtures)
+    assert [g.measure.name for g in follow.goals] == ["tip_at_end"]
+    assert [f.name for f in hold.fixtures] == ["tip_at_end", "shaft_at_end"]
+    # Π is the plate's surface at z = 0.29 m; C₁ interpolates the vertices there.
+    np.testing.assert_allclose(task.normal_W, [0, 0, 1])
+    np.testing.assert_allclose(task.vertices_W[:, 2], 0.29)
+    np.testing.assert_allclose(task.vertices_W[:, :2], task.config.vertices, atol=1e-12)
+    np.testing.assert_allclose(task.curve.points(task.curve.sample_parameters)[:, 2], 0.29)
+    assert task.curve.degree == 5
+    np.testing.assert_allclose(np.degrees(task.turn_angles), [90, 90, 135, 135])
+    assert 0.066 < task.curve.length < 0.068
+
+
+def test_c2_is_c1_raised_by_the_shaft_offset_at_the_tips_closest_point(steady_hand):
+    task, _ = steady_hand
+    p = task.curve.point(0.02) + [3e-5, -4e-5, 2e-5]
+    L0, d = task.tip_line.line_at(p)
+    S0, e = task.shaft_line.line_at(p + [0, 0, 0.05])
+    np.testing.assert_allclose(S0, L0 + [0, 0, 0.05])
+    np.testing.assert_allclose(e, d)
+    assert abs(d @ task.normal_W) < 1e-12  # the tangent lies in Π
+
+
+def test_the_tip_starts_on_the_path_with_the_tool_perpendicular(steady_hand):
+    task, model = steady_hand
+    context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(context, model.q0)
+    tip = TaskFrameEvaluator(model.plant, task.tip).Calc(context)
+    np.testing.assert_allclose(tip.p_WF, task.curve.point(0.0), atol=1e-9)
+    np.testing.assert_allclose(tip.axis_W, -task.normal_W, atol=1e-9)
+
+
+def test_intent_pushes_along_the_tangent_and_eases_off_at_the_end(steady_hand):
+    task, _ = steady_hand
+    speed = task.config.push_speed
+
+    def intent_at(u, phase=0):
+        k = type("K", (), {"p_WF": task.curve.point(u)})()
+        return task.intent(0.0, {"tool_tip": k}, phase)
+
+    for u in (0.004, 0.02, 0.035, 0.05):
+        V = intent_at(u)
+        np.testing.assert_allclose(V[:3], 0)
+        np.testing.assert_allclose(V[3:], speed * task.curve.tangent(u), atol=1e-12)
+    end = task.curve.end
+    one_mm_before = task.curve.parameter_at(task.curve.length - 1e-3)
+    assert np.linalg.norm(intent_at(one_mm_before)) == pytest.approx(speed / 2, rel=1e-3)
+    assert np.linalg.norm(intent_at(end)) == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(intent_at(0.02, phase=1), 0)  # held at the end
+
+
+def test_serial_arm_starts_on_the_path_away_from_singularities():
+    task, model = _task(_scenario("path_following_serial_arm"))
+    context = model.plant.CreateDefaultContext()
+    model.plant.SetPositions(context, model.q0)
+    tip = TaskFrameEvaluator(model.plant, task.tip).Calc(context)
+    assert task.curve.distances(tip.p_WF)[0] < 1e-6
+    assert math.degrees(math.acos(-tip.axis_W @ task.normal_W)) < 0.01
+    assert np.linalg.svd(tip.J_WF, compute_uv=False)[-1] > 0.1
+
+
+def _body(name):
+    """The scenario file below its header comment, without its description and period."""
+    text = (DIAGRAMS_DIR / f"{name}.yaml").read_text()
+    lines = text[text.index("description:") :].splitlines()
+    return [x for x in lines if not x.startswith(("description:", "control_period:"))]
+
+
+def test_period_scenarios_differ_from_the_main_one_only_in_the_period():
+    for name, h in (("path_following_40ms", 0.04), ("path_following_150ms", 0.15)):
+        assert _body(name) == _body("path_following")
+        assert _scenario(name).control_period == h
+    assert _scenario().control_period == 1e-3
+    assert _scenario().plant.mode == "dynamic"
+
+
+def test_short_kinematic_run_stays_within_eps3_and_reports_the_metrics(runs):
+    result = runs[1e-3]
+    log = result.logs[0]
+    assert np.all(log.status[:, 0] == 0), "every tick moved"
+    errors, values = result.metrics["errors"], result.metrics["values"]
+    for name, unit in (
+        ("tip_path_error", "mm"),
+        ("turn_path_error", "mm"),
+        ("tool_perpendicular_error", "deg"),
+        ("tracking_lag", "mm"),
+        ("fixture.tip_on_c1", "mm"),
+        ("fixture.shaft_on_c2", "mm"),
+    ):
+        assert errors[name]["unit"] == unit, name
+    assert errors["tip_path_error"]["max"] <= EPS3 * 1e3
+    assert errors["fixture.shaft_on_c2"]["max"] <= EPS3 * 1e3
+    assert errors["tool_perpendicular_error"]["max"] < 0.5
+    assert errors["tracking_lag"]["max"] == 0.0  # a kinematic robot is its command
+    # 4 s at 5 mm/s along a 67 mm path, less the aim error and the drift.
+    assert values["path_progress"]["unit"] == "fraction"
+    assert 0.25 < values["path_progress"]["mean"] < 0.35
+
+
+def test_turn_errors_grow_with_the_control_period(runs):
+    turn = {h: r.metrics["errors"]["turn_path_error"] for h, r in runs.items()}
+    assert turn[0.15]["max"] > turn[0.04]["max"] > turn[1e-3]["max"]
+    assert turn[0.15]["mean"] > turn[0.04]["mean"] > turn[1e-3]["mean"]
+    assert turn[0.15]["max"] > 0.3  # mm: the tip overshoots the 90° turn by a long step
+    assert turn[1e-3]["max"] < 0.01
+
+
+def test_metrics_measure_the_logged_configurations(steady_hand):
+    task, model = steady_hand
+    kinematics = Kinematics(model.plant)
+    names = [model.plant.get_joint(j).name() for j in model.plant.GetJointIndices()]
+    q = np.tile(model.q0, (3, 1))
+    q[1, names.index("stage_y")] += 5e-5  # 0.05 mm across the first segment
+    q[2, names.index("stage_x")] += 0.008  # halfway along it
+    q[2, names.index("rcm_a")] += math.radians(0.3)  # tilt the tool 0.3° about the RCM
+    q_cmd = q.copy()
+    q_cmd[:, names.index("stage_z")] += 2e-5
+    zeros6 = np.zeros((3, 6))
+    log = TrialLog(
+        t=np.arange(3) * 1e-3,
+        q=q,
+        v=np.zeros_like(q),
+        q_cmd=q_cmd,
+        status=np.zeros((3, 4)),
+        fixture_errors=np.zeros((3, 4)),
+        goal_errors=np.zeros((3, 1)),
+        user_input=zeros6,
+        input_valid=np.ones(3),
+        phase=np.zeros(3),
+        twist=zeros6,
+        intent=zeros6,
+        tremor=zeros6,
+    )
+    m = task.metrics(log, kinematics)
+    tip = [kinematics(task.tip, x).p_WF for x in q]
+    expected = task.curve.distances(np.array(tip)) * 1e3
+    assert m["tip_path_error"].values[0] == pytest.approx(0.0, abs=1e-6)
+    assert m["tip_path_error"].values[1] == pytest.approx(0.05, abs=1e-4)
+    np.testing.assert_allclose(m["tip_path_error"].values, expected)
+    np.testing.assert_allclose(m["tool_perpendicular_error"].values, [0, 0, 0.3], atol=1e-9)
+    np.testing.assert_allclose(m["tracking_lag"].values, 0.02, rtol=1e-6)
+    assert m["path_progress"].values[0] == pytest.approx(
+        task.curve.arc_length(task.curve.closest(tip[2]).parameter) / task.curve.length
+    )
+    assert m["path_progress"].group == "values" and not m["path_progress"].per_tick
+    # Only the third tick is near no turn; none of them is within 3 mm of T1 at 16 mm.
+    assert m["turn_path_error"].values.size == 0
+
+
+def test_a_short_path_is_completed_and_the_tool_held_at_its_end():
+    scenario = _scenario(duration=3.0)
+    scenario.plant.mode = "kinematic"
+    scenario.task.vertices = [[0.0, 0.0], [0.004, 0.0], [0.004, 0.003]]
+    scenario.task.sample_spacing = 0.001
+    result = RunScenario(scenario, progress=False)
+    log = result.logs[0]
+    assert log.phase[0] == 0 and log.phase[-1] == 1, "the sequencer moved to hold_at_end"
+    assert np.all(np.diff(log.phase) >= 0)
+    task = result.simulations[0].task
+    kinematics = Kinematics(result.simulations[0].model.plant)
+    held = log.q[log.phase == 1]
+    tips = np.array([kinematics(task.tip, q).p_WF for q in held[len(held) // 2 :]])
+    assert np.max(np.linalg.norm(tips - task.end_W, axis=1)) <= EPS3
+    assert result.metrics["values"]["path_progress"]["mean"] >= 0.99
+    assert result.metrics["errors"]["tip_path_error"]["max"] <= EPS3 * 1e3
+
+
+def _bad(**changes):
+    scenario = _scenario()
+    for key, value in changes.items():
+        setattr(scenario.task, key, value)
+    return scenario
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (
+            {"shaft_offset": 0.03},
+            "field 'task.shaft_offset': 0.03 m, but the task frames 'tool_tip' and "
+            "'tool_shaft' are 0.05 m apart",
+        ),
+        (
+            {"vertices": [[0.01, 0.0], [0.02, 0.0], [0.02, 0.01]]},
+            "field 'task.vertices': the tool tip starts 10 mm from the path (at most 2 mm); "
+            "move the phantom or the vertices so that the path starts at the tip, "
+            "[0.0, 0.0, 0.29] m in world",
+        ),
+        (
+            {"vertices": [[0.0, 0.0], [0.0, 0.0], [0.01, 0.0]]},
+            "field 'task.vertices': vertices 0 and 1 coincide",
+        ),
+        (
+            {"vertices": [[0.0, 0.0], [0.004, 0.0]]},
+            "field 'task.vertices': a degree-5 b-spline needs at least 6 sample points; got 3",
+        ),
+    ],
+)
+def test_bad_task_settings_are_explained(changes, message):
+    with pytest.raises(ScenarioError) as info:
+        _task(_bad(**changes))
+    assert str(info.value) == message
+
+
+def test_bad_config_values_name_the_field(tmp_path):
+    text = (DIAGRAMS_DIR / "path_following.yaml").read_text()
+    cases = {
+        "  shaft_frame: tool_shaft\n": (
+            "  shaft_frame: tool_tip\n",
+            "field 'task.shaft_frame': must differ from task.tip_frame",
+        ),
+        "  sample_spacing: 0.002 ": ("  sample_spacing: -1 ", "field 'task.sample_spacing'"),
+        "    - [0.013, 0.021]\n": ("    - [0.013]\n", "field 'task.vertices[4]': must be 2"),
+        "  plane_frame: surface\n": ("  plane_frame: nowhere\n", "field 'task.plane_frame'"),
+        "  degree: 5\n": ("  degree: 9\n", "field 'task.degree': must be an integer from 1 to 7"),
+    }
+    for old, (new, message) in cases.items():
+        assert old in text, old
+        path = tmp_path / "bad.yaml"
+        path.write_text(text.replace(old, new))
+        with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")):
+            _task(LoadScenario(path))
+
+
+def test_visuals_draw_c1_c2_the_plane_and_the_turns(steady_hand):
+    task, _ = steady_hand
+    visuals = {v.name: v for v in task.visuals()}
+    assert {"plane", "c1", "c2", "turn_0", "turn_3"} <= set(visuals)
+    c1, c2 = visuals["c1"].points, visuals["c2"].points
+    np.testing.assert_allclose(c2 - c1, np.tile([0, 0, 0.05 - 1e-4], (len(c1), 1)), atol=1e-12)
+    assert np.max(task.curve.distances(c1 - [0, 0, 1e-4])) < 1e-9
+    np.testing.assert_allclose(visuals["plane"].direction, task.normal_W)
+
+
+def test_figures_are_written(runs, tmp_path):
+    from PIL import Image
+
+    first = runs[1e-3]
+    sim = first.simulations[0]
+    kinematics = Kinematics(sim.model.plant)
+    sim.task.plot(first.logs, kinematics, tmp_path / "fig_22_5.png")
+    study = {h: r.logs for h, r in runs.items()}
+    plot_loop_period_study(sim.task, study, kinematics, tmp_path / "fig_22_6.png")
+    for name, width in (("fig_22_5.png", 1400), ("fig_22_6.png", 1900)):
+        with Image.open(tmp_path / name) as image:
+            assert image.width >= width, name

@@ -1,0 +1,163 @@
+"""Scenario files: typed loading, and a clear one-line error for every kind of bad file."""
+
+import textwrap
+
+import pytest
+
+from vf_drake import ScenarioError
+from vf_drake.cli import DIAGRAMS_DIR
+from vf_drake.scenario import LoadScenario, Scenario
+from vf_drake.tasks.virtual_rcm import VirtualRcmTask
+
+from mixed_arm import mixed_arm_sdf
+
+MINIMAL_TASK = """
+task_frames: [{name: tip, frame: tool_tip}]
+task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: hold, frame: tip}]}
+"""
+
+
+def _write(tmp_path, text, name="scenario.yaml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_shipped_scenarios_load_into_typed_dataclasses():
+    paths = sorted(DIAGRAMS_DIR.glob("*.yaml"))
+    assert paths
+    for path in paths:
+        scenario = LoadScenario(path)
+        assert isinstance(scenario, Scenario)
+        assert scenario.name == path.stem
+        assert scenario.description, f"{path.name} needs a one-line description"
+
+
+def test_virtual_rcm_values_are_read_in_si():
+    scenario = LoadScenario(DIAGRAMS_DIR / "virtual_rcm.yaml")
+    assert isinstance(scenario.task, VirtualRcmTask)
+    assert scenario.task.tolerance == pytest.approx(1e-4)
+    assert scenario.control_period == pytest.approx(1e-3)
+
+
+def test_overrides_replace_top_level_fields():
+    scenario = LoadScenario(DIAGRAMS_DIR / "virtual_rcm.yaml", duration=0.5, seed=None)
+    assert scenario.duration == 0.5 and scenario.seed == 0
+
+
+BAD_FILES = [
+    (
+        "control_period: -0.001\n",
+        "field 'control_period': must be a finite number > 0; got -0.001",
+    ),
+    ("control_period: .nan\n", "field 'control_period': must be a finite number > 0; got nan"),
+    ("duration: 1.0e12\n", "field 'duration': must be ≤ 86400; got 1000000000000.0"),
+    ("trials: 0\n", "field 'trials': must be an integer from 1 to 1000; got 0"),
+    ("robto: {}\n", "field 'robto': unknown field of Scenario; valid choices: 'name'"),
+    (
+        "plant: {mode: quantum}\n",
+        "field 'plant.mode': must be 'kinematic' or 'dynamic'; got 'quantum'",
+    ),
+    ("task: !Nope {}\n", "field 'task': unknown type tag '!Nope'; valid choices:"),
+    ("seed: abc\n", "field 'seed': expected an integer; got 'abc'"),
+    (
+        "task: !VirtualRcmTask {pivot: [0, x, 0]}\n",
+        "field 'task.pivot[1]': expected a number; got 'x'",
+    ),
+    ("name: [unclosed\n", "not valid YAML at line 2"),
+    (
+        "robot: {model: 'package://vf_drake/../../etc/passwd'}\n",
+        "field 'robot.model': 'package://vf_drake/../../etc/passwd' escapes its package folder",
+    ),
+    (
+        "robot: {model: 'package://drake_models/iiwa_description/sdf/iiwa14.sdf'}\n",
+        "field 'robot.model': unknown package 'drake_models'",
+    ),
+    (
+        "robot: {model: missing/robot.sdf}\n",
+        "field 'robot.model': no model file at 'missing/robot.sdf'",
+    ),
+    (
+        "input: {source: telepathy}\n",
+        "field 'input.source': must be 'script', 'force', 'joystick' or",
+    ),
+    (
+        "safety: {max_input_speed: -1}\n",
+        "field 'safety.max_input_speed': must be a finite number > 0",
+    ),
+    ("noise: {encoder: 1.0}\n", "field 'noise.encoder': must be ≤ 0.01; got 1.0"),
+    ("solver: cplex\n", "field 'solver': must be 'clarabel', 'osqp', 'scs', 'gurobi' or 'mosek'"),
+    ("name: !!python/object/apply:os.system ['touch /tmp/vf_drake_pwned']\n", "scenario.yaml: "),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD_FILES, ids=[b[1][:40] for b in BAD_FILES])
+def test_bad_files_fail_with_one_line_naming_file_and_field(tmp_path, text, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as info:
+        LoadScenario(path)
+    text_of_error = str(info.value)
+    assert text_of_error.startswith(str(path)), text_of_error
+    assert message in text_of_error, text_of_error
+    assert "\n" not in text_of_error
+
+
+def test_yaml_runs_no_code(tmp_path):
+    marker = tmp_path / "pwned"
+    path = _write(tmp_path, f"name: !!python/object/apply:os.system ['touch {marker}']\n")
+    with pytest.raises(ScenarioError):
+        LoadScenario(path)
+    assert not marker.exists()
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(ScenarioError, match=r"nope.yaml: no such scenario file"):
+        LoadScenario(tmp_path / "nope.yaml")
+
+
+def test_a_users_own_robot_file_loads_by_path_with_frames_by_name(tmp_path):
+    from vf_drake.diagram import MakeControlModel
+
+    weld = '<joint name="weld" type="fixed"><parent>world</parent><child>link0</child></joint>'
+    (tmp_path / "my_arm.sdf").write_text(mixed_arm_sdf().replace(weld, ""))
+    path = _write(
+        tmp_path,
+        """
+        description: my own robot
+        robot:
+          model: my_arm.sdf
+          base_frame: link0
+          flange_frame: tool
+          initial_positions: {j1: 0.3, j2: 0.05, j3: 0.4, j4: -0.3, j5: 0.05, j6: 0.2, j7: 0.5}
+        tool: {model: ""}
+        task_frames:
+          - {name: tip, frame: tool, offset: {translation: [0, 0, 0.01]}}
+        task: !FixtureListTask
+          fixtures:
+            - {type: StayOnPoint, name: hold, frame: tip}
+        """,
+    )
+    scenario = LoadScenario(path)
+    model = MakeControlModel(scenario)
+    assert model.plant.num_positions() == 7
+    assert model.q0[1] == pytest.approx(0.05)
+    assert "tip" in model.task_frames
+
+
+def test_unknown_joint_lists_the_valid_names(tmp_path):
+    from vf_drake.diagram import MakeControlModel
+
+    path = _write(tmp_path, "robot: {initial_positions: {elbow: 0.1}}\n" + MINIMAL_TASK)
+    with pytest.raises(
+        ScenarioError,
+        match=r"'robot.initial_positions.elbow': no such joint; valid choices: 'stage_x'",
+    ):
+        MakeControlModel(LoadScenario(path))
+
+
+def test_initial_position_outside_limits_is_refused(tmp_path):
+    from vf_drake.diagram import MakeControlModel
+
+    path = _write(tmp_path, "robot: {initial_positions: {stage_x: 0.5}}\n" + MINIMAL_TASK)
+    with pytest.raises(ScenarioError, match=r"0.5 is outside the joint's limits \[-0.05, 0.05\]"):
+        MakeControlModel(LoadScenario(path))

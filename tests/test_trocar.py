@@ -1,0 +1,153 @@
+"""The laparoscopic trocar task: the shaft through the port, the tip steered inside the body."""
+
+import dataclasses
+import math
+import re
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_load
+
+from vf_drake.diagram import MakeControlModel
+from vf_drake.errors import ScenarioError
+from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import Kinematics, RunScenario
+from vf_drake.tasks import MakeTask, TaskContext
+
+TROCAR = "diagrams/trocar.yaml"
+
+
+def build(scenario):
+    """The scenario's task on its controller plant (what BuildSimulation does first)."""
+    model = MakeControlModel(scenario)
+    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
+    return MakeTask(scenario.task, context), model
+
+
+def test_the_scenario_starts_through_the_skin_blocks_port():
+    task, model = build(LoadScenario(TROCAR))
+    context = model.plant.CreateDefaultContext()
+    port = model.plant.GetFrameByName("port").CalcPoseInWorld(context).translation()
+    np.testing.assert_allclose(task.port_W, port, atol=1e-15)
+    fixtures = task.phases()[0].fixtures
+    assert [type(f).__name__ for f in fixtures] == ["PassThroughPoint", "FollowInput"]
+    assert fixtures[0].tolerance == 1e-4
+    k0 = task.context.kinematics(task.tip)
+    assert fixtures[0].error(k0) < 1e-6
+    assert -fixtures[0].axis_offset(k0) == pytest.approx(0.04, abs=1e-6)  # 40 mm deep
+    assert k0.axis_W[2] == pytest.approx(-1.0, abs=1e-9)  # entering straight down
+
+
+def test_a_start_that_misses_the_port_is_refused_with_one_that_enters_it():
+    scenario = LoadScenario(TROCAR)
+    scenario.robot.initial_positions = {"joint_2": 0.7, "joint_4": -1.4, "joint_6": 1.0}
+    with pytest.raises(ScenarioError) as raised:
+        build(scenario)
+    message = str(raised.value)
+    assert message.startswith(
+        "field 'robot.initial_positions': the tool does not start through the port (the port is "
+    )
+    assert message.endswith(
+        "(the nearest configuration entering the port along task.entry_direction, 40 mm deep), "
+        "or set task.start: as_given"
+    )
+    suggested = yaml_load(data=re.search(r"set it to (\{.*?\})", message).group(1))
+    scenario.robot.initial_positions = {k: float(v) for k, v in suggested.items()}
+    task, _ = build(scenario)
+    k0 = task.context.kinematics(task.tip)
+    assert task.phases()[0].fixtures[0].error(k0) < 1e-6
+
+
+def test_a_port_out_of_reach_is_named():
+    scenario = LoadScenario(TROCAR)
+    scenario.robot.initial_positions = {"joint_2": 0.7, "joint_4": -1.4, "joint_6": 1.0}
+    scenario.task.port_frame = ""
+    scenario.task.port = [3.0, 0.0, 0.3]  # 3 m from the base: beyond the arm's reach
+    with pytest.raises(
+        ScenarioError,
+        match=re.escape(
+            "no configuration within the joint limits enters the port so, or set task.start: "
+            "as_given"
+        ),
+    ):
+        build(scenario)
+
+
+def test_the_intended_path_is_a_figure_eight_from_the_start():
+    task, _ = build(LoadScenario(TROCAR))
+    c = task.config
+    point, _ = task.target(0.0)
+    np.testing.assert_allclose(point, task.start_W, atol=1e-15)
+    times = np.linspace(0.0, c.path_period, 2001)
+    points = np.array([task.target(t)[0] for t in times]) - task.start_W
+    depth = points @ task.entry_axis_W
+    lateral = points - np.outer(depth, task.entry_axis_W)
+    B = task._basis
+    assert np.ptp(lateral @ B[:, 0]) == pytest.approx(2 * c.path_radius, rel=1e-4)
+    assert np.ptp(lateral @ B[:, 1]) == pytest.approx(c.path_radius, rel=1e-4)
+    assert depth.min() == pytest.approx(0.0, abs=1e-12)
+    assert depth.max() == pytest.approx(c.depth_amplitude, rel=1e-6)
+    np.testing.assert_allclose(points[-1], 0.0, atol=1e-12)  # a closed loop
+    # The velocity is the path's derivative.
+    t, dt = 1.3, 1e-6
+    finite = (task.target(t + dt)[0] - task.target(t - dt)[0]) / (2 * dt)
+    np.testing.assert_allclose(task.target(t)[1], finite, atol=1e-8)
+
+
+def test_the_surgeon_aims_at_the_moving_target():
+    task, _ = build(LoadScenario(TROCAR))
+    k = task.context.kinematics(task.tip)
+    k.p_WF = k.p_WF + [0.001, 0.0, 0.0]  # the tip 1 mm off the intended point
+    twist = task.intent(0.0, {task.tip.name: k}, 0)
+    _, velocity = task.target(0.0)
+    np.testing.assert_array_equal(twist[:3], 0.0)  # no rotation: the port decides it
+    gain = task.config.steer_gain
+    np.testing.assert_allclose(twist[3:], velocity - gain * np.array([0.001, 0, 0]), atol=1e-15)
+
+
+def test_metrics_come_from_the_joint_positions():
+    scenario = LoadScenario(TROCAR, duration=0.01)
+    result = RunScenario(scenario, trials=1, progress=False)
+    task = result.simulations[0].task
+    kinematics = Kinematics(result.simulations[0].model.plant)
+    log = result.logs[0]
+    q0 = result.simulations[0].model.q0
+    still = dataclasses.replace(log, q=np.tile(q0, (log.ticks, 1)))
+    m = task.metrics(still, kinematics)
+    np.testing.assert_allclose(m["port_error"].values, 0.0, atol=1e-4)  # mm
+    np.testing.assert_allclose(m["insertion_depth"].values, 40.0, atol=1e-3)
+    assert m["tip_path_length"].values[0] == pytest.approx(0.0, abs=1e-9)
+    assert m["tip_excursion"].values[0] == pytest.approx(0.0, abs=1e-9)
+    intended = np.array([task.target(t)[0] for t in log.t])
+    np.testing.assert_allclose(
+        m["tip_path_error"].values, np.linalg.norm(intended - task.start_W, axis=1) * 1e3
+    )
+    # Turning joint 1 swings the whole tool sideways: the port leaves the axis by ≈ r·Δθ.
+    q = np.tile(q0, (log.ticks, 1))
+    q[:, 0] += 1e-3
+    m = task.metrics(dataclasses.replace(log, q=q), kinematics)
+    k0 = task.context.kinematics(task.tip)
+    radius = math.hypot(*k0.p_WF[:2])
+    assert m["port_error"].values[0] == pytest.approx(radius * 1e-3 * 1e3, rel=0.01)
+    assert {m[n].group for n in ("tip_path_length", "tip_excursion", "insertion_depth")} == {
+        "values"
+    }
+
+
+@pytest.mark.parametrize("representation", ["exact", "polyhedral"])
+def test_the_port_holds_while_the_tip_is_steered_on_the_dynamic_arm(representation, tmp_path):
+    scenario = LoadScenario(TROCAR, duration=2.5)
+    scenario.task.representation = representation
+    result = RunScenario(scenario, trials=1, progress=False)
+    m = result.metrics
+    assert scenario.plant.mode == "dynamic"
+    assert m["status_counts"] == {}, m["status_counts"]
+    assert m["errors"]["port_error"]["max"] <= 0.1  # mm: within ε
+    assert m["errors"]["tip_path_error"]["mean"] < 1.0  # mm: the tip goes where it is steered
+    assert m["values"]["tip_excursion"]["mean"] > 6.0  # mm, of the 8 mm figure-eight
+    assert 35.0 < m["values"]["insertion_depth"]["mean"] < 50.0
+    if representation == "exact":
+        figure = tmp_path / "trocar.png"
+        sim = result.simulations[0]
+        sim.task.plot(result.logs, Kinematics(sim.model.plant), figure)
+        assert figure.stat().st_size > 20_000
