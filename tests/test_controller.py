@@ -111,7 +111,8 @@ def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
 def _closed_loop(arm, line, user, duration):
     """The controller driving a kinematic robot (a zero-order hold of its own command)."""
     builder = DiagramBuilder()
-    c = builder.AddSystem(_controller(arm, line))
+    # A robot that samples its set-point once per period, after the tick.
+    c = builder.AddSystem(VirtualFixtureController(arm, [line], control_period=H, setpoint_lead=H))
     robot = builder.AddSystem(ZeroOrderHold(H, 14))
     source = builder.AddSystem(ConstantVectorSource(user))
     builder.Connect(c.GetOutputPort("joint_state_command"), robot.get_input_port())

@@ -42,7 +42,9 @@ def test_every_scenario_runs_briefly_in_both_plant_modes(name, mode):
 def test_kinematic_robot_follows_the_command_exactly():
     result = RunScenario(_scenario("virtual_rcm", duration=0.05), progress=False)
     log = result.logs[0]
-    np.testing.assert_allclose(log.q, log.q_cmd, atol=0.0)
+    # Logged before each tick: the robot is exactly where the last tick sent it.
+    np.testing.assert_allclose(log.q, log.q_cmd, atol=1e-15)
+    assert np.max(np.abs(np.diff(log.q, axis=0))) > 0
 
 
 def test_dynamic_robot_tracks_the_command_closely():

@@ -46,10 +46,13 @@ class VirtualFixtureController(LeafSystem):
         phase: Size 1; the index of the active phase (from a
             :class:`~vf_drake.sequencer.Sequencer`). Unconnected means phase 0.
 
-    Output ports (all from state, updated once per period — no direct feedthrough):
-        joint_position_command: q_cmd (rad, m), size n: q + Δq, or the held position.
-        joint_state_command: [q_cmd; Δq/h] (rad, m; rad/s, m/s), size 2n, for a PD servo's
-            desired state.
+    Output ports (all from state and time, updated once per period — no direct feedthrough):
+        joint_position_command: q_cmd (rad, m), size n: the tick's target q + Δq, or the held
+            position.
+        joint_state_command: The servo set-point [q_d(t); v_d] (rad, m; rad/s, m/s), size 2n:
+            the step interpolated across the period, q_d(t) = q + s Δq with s = (t − t_k)/h,
+            and v_d = Δq/h — what a robot servo does with an incremental command. At the end of
+            the period it reaches q + Δq; held, it is the latched position with v_d = 0.
         status: [code, residual, tick_time_us, solve_time_us], size 4; ``code`` is a
             :class:`~vf_drake.safety.Status`.
         fixture_errors: Each fixture's signed error (m or rad), size F, in
@@ -66,16 +69,33 @@ class VirtualFixtureController(LeafSystem):
             :class:`~vf_drake.problem.VirtualFixtureProblem`).
         fixtures, phases: The task's fixtures, or its phases.
         control_period: h (s), > 0.
+        setpoint_lead: How far ahead (s) ``joint_state_command`` looks along the step: a
+            sampled servo that takes the set-point at t and acts until t + δ should get the
+            set-point for t + δ (δ = its sample period, e.g. the dynamic plant's time step; h
+            for a robot that samples once per period). 0 gives the set-point for t itself.
         **problem_kwargs: ``joint_limits``, ``command_frame``, ``solver``,
-            ``solver_options``, ``safety`` — see :class:`~vf_drake.problem.VirtualFixtureProblem`.
+            ``solver_options``, ``safety``, ``diagram`` — see
+            :class:`~vf_drake.problem.VirtualFixtureProblem`.
     """
 
     def __init__(
-        self, plant, fixtures=None, *, phases=None, control_period: float, **problem_kwargs
+        self,
+        plant,
+        fixtures=None,
+        *,
+        phases=None,
+        control_period: float,
+        setpoint_lead: float = 0.0,
+        **problem_kwargs,
     ):
         super().__init__()
         if not (np.isfinite(control_period) and control_period > 0):
             raise FixtureError(f"control_period must be finite and > 0 s; got {control_period}")
+        if not (np.isfinite(setpoint_lead) and 0 <= setpoint_lead <= control_period):
+            raise FixtureError(
+                f"setpoint_lead must be in [0, control_period] s; got {setpoint_lead}"
+            )
+        self.setpoint_lead = float(setpoint_lead)
         self.problem = VirtualFixtureProblem(plant, fixtures, phases=phases, **problem_kwargs)
         self.control_period = float(control_period)
         n = plant.num_positions()
@@ -89,6 +109,7 @@ class VirtualFixtureController(LeafSystem):
         self._relax_port = self.DeclareVectorInputPort("relax", 1)
         self._phase_port = self.DeclareVectorInputPort("phase", 1)
 
+        # command: [q_start; Δq] — the step of this period starts at q_start.
         self._command_state = self.DeclareDiscreteState(2 * n)
         # status: STATUS_FIELDS, then the hold latch and the time of the last tick (−1: none).
         self._status_state = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
@@ -98,7 +119,12 @@ class VirtualFixtureController(LeafSystem):
             AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
         )
 
-        self.DeclareStateOutputPort("joint_state_command", self._command_state)
+        self.DeclareVectorOutputPort(
+            "joint_state_command",
+            2 * n,
+            self._CalcStateCommand,
+            {self.xd_ticket(), self.time_ticket()},
+        )
         self.DeclareVectorOutputPort(
             "joint_position_command", n, self._CalcPositionCommand, {self.xd_ticket()}
         )
@@ -158,12 +184,13 @@ class VirtualFixtureController(LeafSystem):
                 np.zeros(n),
             )
         if report.moves:
-            command[:n] = q + report.dq
-            command[n:] = report.dq / self.control_period
+            command[:n] = q
+            command[n:] = report.dq
             status[4] = 0.0
         else:
-            if status[4] == 0.0 and np.all(np.isfinite(q)):
-                command[:n] = q  # latch the hold at the measured position
+            if status[4] == 0.0:
+                # Latch the hold where the robot is (or, if q is unreadable, where it was sent).
+                command[:n] = q if np.all(np.isfinite(q)) else command[:n] + command[n:]
             command[n:] = 0.0
             status[4] = 1.0
         discrete.get_mutable_vector(self._errors_state).SetFromVector(
@@ -192,7 +219,28 @@ class VirtualFixtureController(LeafSystem):
     # ----------------------------------------------------------------- outputs
 
     def _CalcPositionCommand(self, context, output: BasicVector):
-        output.SetFromVector(context.get_discrete_state(self._command_state).value()[: self._n])
+        command = context.get_discrete_state(self._command_state).value()
+        output.SetFromVector(command[: self._n] + command[self._n :])
+
+    def _CalcStateCommand(self, context, output: BasicVector):
+        # The step is spread over the period, as a servo interpolates an incremental command:
+        # q_d(t) = q_start + s Δq, s = (t + lead − t_k)/h in [0, 1], v_d = Δq/h until it ends.
+        n = self._n
+        command = context.get_discrete_state(self._command_state).value()
+        last = context.get_discrete_state(self._status_state).GetAtIndex(5)
+        elapsed = context.get_time() + self.setpoint_lead - last if last >= 0.0 else 0.0
+        # Exactly 1 at the period's end (float time would give 0.9999…: the target, not near it).
+        s = (
+            1.0
+            if elapsed >= self.control_period * (1.0 - 1e-9)
+            else max(elapsed, 0.0) / self.control_period
+        )
+        value = output.get_mutable_value()
+        value[:n] = command[:n] + s * command[n:]
+        if elapsed <= self.control_period * (1.0 + 1e-9):
+            value[n:] = command[n:] / self.control_period
+        else:
+            value[n:] = 0.0
 
     def _CalcStatus(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._status_state).value()[:4])

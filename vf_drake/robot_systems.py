@@ -1,7 +1,8 @@
-"""Small systems around the robot: the kinematic robot, gravity compensation, encoder noise."""
+"""Small systems around the robot: the kinematic robot, servo feedforward, encoder noise."""
 
 import numpy as np
 from pydrake.common import RandomDistribution
+from pydrake.multibody.tree import JointIndex
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Adder, MatrixGain, RandomSource
 
@@ -33,36 +34,56 @@ class KinematicRobot(LeafSystem):
         output.SetFromVector(self._command.Eval(context))
 
 
-class GravityCompensation(LeafSystem):
-    """Actuation that cancels gravity at the measured configuration: u = −B⁺ τ_g(q).
+class ServoFeedforward(LeafSystem):
+    """The servo's feedforward: cancel gravity and the joints' viscous damping.
+
+    u = B⁺ (−τ_g(q) + D v_d), with D the joints' damping coefficients and v_d the desired joint
+    velocities — what a robot's drive adds to its PD loop so that it tracks a moving set-point
+    without a steady lag.
 
     .. pydrake_system::
 
-        name: GravityCompensation
+        name: ServoFeedforward
         input_ports:
         - state
+        - desired_state
         output_ports:
         - actuation
 
     Args:
         plant: The simulated, finalized plant (its context is owned here for the calc).
+        gravity: Cancel gravity.
+        damping: Cancel the joints' damping at the desired velocity.
     """
 
-    def __init__(self, plant):
+    def __init__(self, plant, *, gravity: bool = True, damping: bool = True):
         super().__init__()
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
         self._B_pinv = plant.MakeActuationMatrixPseudoinverse().toarray()
-        nq = plant.num_positions()
+        nq, nv = plant.num_positions(), plant.num_velocities()
         self._nq = nq
-        self._state = self.DeclareVectorInputPort("state", nq + plant.num_velocities())
+        self._gravity = gravity
+        self._D = np.zeros(nv)
+        if damping:
+            for i in range(plant.num_joints()):
+                joint = plant.get_joint(JointIndex(i))
+                if joint.num_velocities():
+                    start = joint.velocity_start()
+                    self._D[start : start + joint.num_velocities()] = (
+                        joint.default_damping_vector()
+                    )
+        self._state = self.DeclareVectorInputPort("state", nq + nv)
+        self._desired = self.DeclareVectorInputPort("desired_state", nq + nv)
         self.DeclareVectorOutputPort("actuation", plant.num_actuators(), self._CalcActuation)
 
     def _CalcActuation(self, context, output: BasicVector):
-        q = self._state.Eval(context)[: self._nq]
-        self._plant.SetPositions(self._plant_context, q)
-        tau_g = self._plant.CalcGravityGeneralizedForces(self._plant_context)
-        output.SetFromVector(-self._B_pinv @ tau_g)
+        tau = self._D * self._desired.Eval(context)[self._nq :]
+        if self._gravity:
+            q = self._state.Eval(context)[: self._nq]
+            self._plant.SetPositions(self._plant_context, q)
+            tau = tau - self._plant.CalcGravityGeneralizedForces(self._plant_context)
+        output.SetFromVector(self._B_pinv @ tau)
 
 
 def AddEncoderNoise(builder, state_port, num_positions: int, std: float, period: float):

@@ -113,7 +113,8 @@ class PlantConfig:
 
     Attributes:
         mode: ``"kinematic"`` (the robot follows the command exactly) or ``"dynamic"`` (a
-            discrete MultibodyPlant with joint PD tracking and gravity compensation).
+            discrete MultibodyPlant with joint PD tracking, and a feedforward that cancels
+            gravity and the joints' damping).
         time_step: The dynamic plant's time step (s).
         gravity_compensation: Feed the gravity torques forward (dynamic mode).
         pd: The PD gains (dynamic mode).

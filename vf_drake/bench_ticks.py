@@ -1,0 +1,126 @@
+"""Part (b) of the benchmark: the full controller tick in every shipped scenario, at 1 kHz.
+
+Each scenario of ``diagrams/`` is simulated briefly, as ``vf-drake simulate`` would, with the
+control period forced to 1 ms. The controller logs its own tick time (kinematics of every task
+frame, fixture rows, program update, solve, safety checks; the ``tick_time_us`` of the status
+port) at every tick; the median and p99 are taken after the first ticks (the warm-up), overall
+and per phase (suturing's substeps differ in their fixtures). The real-time factor is simulated
+time over wall time of the whole simulation — the diagram's other systems and the loggers
+included; ``controller_share`` is the fraction of that wall time spent in controller ticks.
+"""
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vf_drake.bench_setup import PERIOD, TimingStats
+from vf_drake.errors import VfDrakeError
+
+
+def ScenarioPaths(directory) -> list:
+    """The scenario files of ``directory`` (``*.yaml``), sorted by name."""
+    return sorted(Path(directory).glob("*.yaml"))
+
+
+def MeasureScenarioTicks(
+    paths,
+    *,
+    duration: float,
+    full_multiphase: bool,
+    warmup_ticks: int,
+    progress=print,
+) -> dict:
+    """Simulates each scenario once and returns its tick statistics, by scenario name.
+
+    Args:
+        paths: Scenario files.
+        duration: Simulated seconds per scenario (at most the scenario's own duration).
+        full_multiphase: Simulate scenarios with several phases for their whole duration, so
+            that every phase (e.g. every suturing substep) is reached.
+        warmup_ticks: Ticks at the start left out of the statistics.
+        progress: Called with one line per scenario.
+
+    Returns:
+        ``{name: {"median_us", "p99_us", "real_time_factor", "simulated_s", "wall_s",
+        "ticks", "solve_median_us", "controller_share", "plant_mode", "holds",
+        "phases": {phase: {"median_us", "p99_us", "ticks"}}}}``; a scenario that does not load
+        or run gives ``{"error": msg}``.
+    """
+    from vf_drake.scenario import LoadScenario
+    from vf_drake.simulation import RunScenario
+
+    results = {}
+    for path in paths:
+        name = Path(path).stem
+        try:
+            scenario = LoadScenario(path, control_period=PERIOD)
+            multiphase = _NumPhases(path) > 1
+            if not (full_multiphase and multiphase):
+                scenario.duration = min(scenario.duration, duration)
+            start = time.perf_counter()
+            run = RunScenario(scenario, trials=1, progress=False)
+            wall = time.perf_counter() - start
+        except (VfDrakeError, RuntimeError, ValueError) as e:
+            message = str(e).splitlines()[0] if str(e) else type(e).__name__
+            results[name] = {"error": message}
+            progress(f"  ticks {name:<28} skipped: {message}")
+            continue
+        results[name] = _TickStats(run, scenario, warmup_ticks, wall)
+        r = results[name]
+        progress(
+            f"  ticks {name:<28} median {r['median_us']:7.1f} µs  p99 {r['p99_us']:8.1f} µs  "
+            f"real-time factor {r['real_time_factor']:5.2f}  ({r['simulated_s']:g} s simulated)"
+        )
+    return results
+
+
+def _NumPhases(path) -> int:
+    """How many phases the scenario's task has (builds its task once, without simulating)."""
+    from vf_drake.diagram import MakeControlModel
+    from vf_drake.scenario import LoadScenario
+    from vf_drake.tasks import MakeTask, TaskContext
+
+    scenario = LoadScenario(path)
+    model = MakeControlModel(scenario)
+    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
+    return len(MakeTask(scenario.task, context).phases())
+
+
+def _TickStats(run, scenario, warmup_ticks: int, build_and_run_wall: float) -> dict:
+    log = run.logs[0]
+    tick_us = log.status[:, 2]
+    solve_us = log.status[:, 3]
+    ran = tick_us > 0  # the first log row precedes the first tick
+    keep = ran.copy()
+    keep[np.flatnonzero(ran)[:warmup_ticks]] = False
+    if not np.any(keep):  # a run too short for its warm-up: keep what there is
+        keep = ran
+    overall = TimingStats(tick_us[keep])
+    names = log.meta.get("phases", [])
+    phases = {}
+    for index in np.unique(log.phase[keep]).astype(int):
+        name = names[index] if 0 <= index < len(names) else str(index)
+        stats = TimingStats(tick_us[keep & (log.phase == index)])
+        phases[name] = {
+            "median_us": stats["median_us"],
+            "p99_us": stats["p99_us"],
+            "ticks": stats["samples"],
+        }
+    wall = run.wall_time[0]
+    codes = log.status[ran, 0].astype(int)
+    return {
+        "median_us": overall["median_us"],
+        "p99_us": overall["p99_us"],
+        "real_time_factor": scenario.duration / wall,
+        "simulated_s": scenario.duration,
+        "wall_s": wall,
+        "build_and_run_wall_s": build_and_run_wall,
+        "ticks": overall["samples"],
+        "solve_median_us": TimingStats(solve_us[keep])["median_us"],
+        # Where the wall time goes: the controller's ticks against everything else.
+        "controller_share": float(np.sum(tick_us[ran])) * 1e-6 / wall,
+        "plant_mode": scenario.plant.mode,
+        "holds": int(np.sum(codes > 1)),
+        "phases": phases,
+    }
