@@ -100,3 +100,11 @@ def test_simulation_handles_expose_the_parts():
     assert sim.controller.fixture_names() == ["pivot", "cone"]
     assert sim.sim_plant is None and sim.visualizer is None
     assert set(sim.loggers) >= {"state", "status", "fixture_errors", "user_input", "tremor"}
+
+
+def test_the_active_phase_is_named_in_meshcat():
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    RunScenario(_scenario("suturing", duration=0.05), meshcat=meshcat, progress=False)
+    assert meshcat.GetButtonNames() == ["phase 1/5: align_tip"]

@@ -6,11 +6,14 @@ Layout::
      "tick_time_us": {"median", "p99"},
      "status_counts": {REASON: count},             # every non-OK tick, by reason
      "errors": {NAME: {"mean", "std", "max", "unit"}},
-     "values": {NAME: {"mean", "std", "max", "unit"}}}
+     "values": {NAME: {"mean", "std", "max", "unit"}},
+     "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame"} or null,
+     "tremor_attenuation_angular_db": (the same, for rotation) or null}
 
 For each error, ``mean`` and ``std`` are across trials of each trial's mean (the paper reports
 five trials so), and ``max`` is the largest value over all ticks of all trials. Every fixture's
-error is included (mm or deg), with the task's own metrics.
+error is included (mm or deg), with the task's own metrics. The tremor attenuation (dB, across
+trials; ``min`` is the worst trial) is from :mod:`vf_drake.tremor`.
 """
 
 import math
@@ -19,6 +22,7 @@ import numpy as np
 
 from vf_drake.safety import Status
 from vf_drake.tasks.base import Series
+from vf_drake.tremor import TremorAttenuation
 
 
 def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
@@ -68,6 +72,7 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
             "max": _float(max(peaks)),
             "unit": runs[0].unit,
         }
+    result.update(TremorAttenuation(logs, task.command_frame(), kinematics))
     return result
 
 
@@ -78,6 +83,17 @@ def FormatMetrics(metrics: dict) -> str:
         f"tick time: median {_fmt(metrics['tick_time_us']['median'])} µs, "
         f"p99 {_fmt(metrics['tick_time_us']['p99'])} µs",
     ]
+    for key, label in (
+        ("tremor_attenuation_db", "tremor attenuation"),
+        ("tremor_attenuation_angular_db", "angular tremor attenuation"),
+    ):
+        figure = metrics.get(key)
+        if figure:
+            lines.append(
+                f"{label} ({figure['band_hz'][0]:g}–{figure['band_hz'][1]:g} Hz, "
+                f"{figure['frame']}): mean {_fmt(figure['mean'])} dB, "
+                f"worst trial {_fmt(figure['min'])} dB"
+            )
     counts = metrics["status_counts"]
     lines.append(
         "holds: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")

@@ -76,7 +76,10 @@ def _cone(apex, axis, length, angle, count=48):
 
 
 class FixtureVisualizer(LeafSystem):
-    """Draws the task's fixture geometry, the active phase and the trace of the command frame.
+    """Draws the task's fixture geometry, the active phase and the trace of the task's frame.
+
+    The active phase's geometry is shown and the others' hidden; its name appears in Meshcat's
+    controls panel ("phase 2/5: align_plane").
 
     .. pydrake_system::
 
@@ -122,10 +125,21 @@ class FixtureVisualizer(LeafSystem):
         self._meshcat.SetCameraPose(p + np.array([0.45, -0.55, 0.25]), p)
         self._trace = []
         self._paths = [(DrawVisual(self._meshcat, v), v.phase) for v in self._task.visuals()]
-        if len(self._phases) > 1 and "phase" not in self._meshcat.GetSliderNames():
-            self._meshcat.AddSlider("phase", 0, len(self._phases) - 1, 1, 0)
         self._shown_phase = None
         self._Update(context)
+
+    def _ShowPhaseName(self, phase: int) -> None:
+        # Meshcat has no text label; a control named after the phase reads as one.
+        label = self.PhaseLabel(phase)
+        for name in self._meshcat.GetButtonNames():
+            if name.startswith("phase "):
+                self._meshcat.DeleteButton(name)
+        self._meshcat.AddButton(label)
+
+    def PhaseLabel(self, phase: int) -> str:
+        """The text shown in Meshcat's controls for ``phase``, e.g. "phase 2/5: align_plane"."""
+        name = self._phases[phase] if 0 <= phase < len(self._phases) else "?"
+        return f"phase {phase + 1}/{len(self._phases)}: {name}"
 
     def _Update(self, context):
         phase = round(self._phase.Eval(context)[0]) if self._phase.HasValue(context) else 0
@@ -133,7 +147,7 @@ class FixtureVisualizer(LeafSystem):
             for path, only in self._paths:
                 self._meshcat.SetProperty(path, "visible", only is None or only == phase)
             if len(self._phases) > 1:
-                self._meshcat.SetSliderValue("phase", phase)
+                self._ShowPhaseName(phase)
             self._shown_phase = phase
         q = self._state.Eval(context)[: self._n]
         self._plant.SetPositions(self._plant_context, q)

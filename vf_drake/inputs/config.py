@@ -8,28 +8,44 @@ from vf_drake.errors import format_choices
 #: The values of ``--input`` and of a scenario's ``input.source``.
 INPUT_SOURCES = ("script", "force", "joystick", "master")
 MASTER_SOURCES = ("simulated", "lcm")
+JOYSTICK_DRIVERS = ("surgeon", "gamepad")
 
 
 @dataclass
 class ForceSensorConfig:
     """Cooperative ("steady hand") admittance control from the handle's 6-axis F/T sensor.
 
+    The sensor reads the wrench the hand applies at ``sensor_frame``; the admittance maps it to
+    the handle's spatial velocity, which is then shifted to the task's command frame. The
+    defaults suit an ATI Nano43 (SI-36-0.5) on a tool handle.
+
     Attributes:
+        sensor_frame: The plant frame of the F/T sensor (its origin is where the wrench is
+            measured, its axes those of the reading).
         admittance_linear: Desired speed per newton of handle force ((m/s)/N).
         admittance_angular: Desired angular speed per N·m of handle torque ((rad/s)/(N·m)).
+        sample_period: How often the sensor is read and the filter runs (s), independent of
+            the control period: a 1 kHz sensor keeps the tremor from aliasing below the
+            cut-off even when the controller ticks slowly (the paper's 150 ms loop).
         cutoff_hz: Cut-off of the low-pass tremor filter (Hz), below the 8–12 Hz tremor band.
         filter_order: Order of the Butterworth tremor filter (1–4).
         force_noise: Standard deviation of the sensor's force noise (N).
         torque_noise: Standard deviation of the sensor's torque noise (N·m).
-        force_bias: Constant force offset of the sensor (N), shape (3,).
-        torque_bias: Constant torque offset of the sensor (N·m), shape (3,).
-        tare: Subtract the reading of the first sample (the sensor is zeroed at start).
+        force_bias: Constant force offset of the sensor (N), shape (3,), sensor axes.
+        torque_bias: Constant torque offset of the sensor (N·m), shape (3,), sensor axes.
+        tare: Zero the sensor at start, with the hand off the handle: the reading of no
+            applied wrench (bias plus that sample's noise) is subtracted from every reading.
         dead_band: Forces below this magnitude (N) command no motion; torques below
             dead_band × 0.01 m likewise.
+        force_range: Largest force magnitude per axis the sensor reads (N); beyond it the
+            reading is saturated and the input invalid (the robot holds).
+        torque_range: Largest torque magnitude per axis the sensor reads (N·m), likewise.
     """
 
+    sensor_frame: str = "ft_sensor"
     admittance_linear: float = 0.004
-    admittance_angular: float = 0.5
+    admittance_angular: float = 5.0
+    sample_period: float = 0.001
     cutoff_hz: float = 2.0
     filter_order: int = 2
     force_noise: float = 0.005
@@ -38,27 +54,50 @@ class ForceSensorConfig:
     torque_bias: list[float] = field(default_factory=lambda: [1e-4, 0.0, -1e-4])
     tare: bool = True
     dead_band: float = 0.0
+    force_range: float = 36.0
+    torque_range: float = 0.5
 
 
 @dataclass
 class JoystickConfig:
     """A gamepad read from Meshcat (the browser Gamepad API), with sliders as a fallback.
 
+    The sticks command the command frame's velocity in world axes: ``axes`` name the gamepad
+    axes for x, y and z; holding ``rotate_button`` makes the same axes command the angular
+    velocity about x, y and z instead. In simulation (``driven_by: surgeon``) the surgeon's
+    hand drives six simulated axes [ωx, ωy, ωz, vx, vy, vz] directly.
+
     Attributes:
+        driven_by: ``"surgeon"`` (the simulated surgeon moves simulated axes) or ``"gamepad"``
+            (a person moves the gamepad in the Meshcat browser window; needs ``--meshcat``).
         max_speed: Tool speed at full deflection (m/s).
         max_angular_speed: Tool angular speed at full deflection (rad/s).
-        dead_zone: Deflections below this fraction of full scale command nothing.
+        dead_zone: Deflections below this fraction of full scale command nothing; above it
+            the deflection is rescaled so that full scale is still full speed.
+        axes: Gamepad axis indices for world x, y and z (standard mapping: 0 = left stick x,
+            1 = left stick y, 3 = right stick y).
+        axis_signs: Sign of each of ``axes`` (the Gamepad API's stick y is +1 when pulled down).
+        rotate_button: Gamepad button held to turn ``axes`` into angular velocity.
         pause_button: Gamepad button that pauses and resumes (toggles the validity flag).
         relax_button: Gamepad button held for the explicit "relax constraints" action.
         poll_period: How often the gamepad is read (s).
+        stick_travel: In simulation, the hand displacement at full deflection (m): the
+            surgeon's tremor moves the stick by tremor / stick_travel.
+        stick_angle_travel: Likewise for the rotational axes (rad).
     """
 
+    driven_by: str = "surgeon"
     max_speed: float = 0.01
-    max_angular_speed: float = 0.5
+    max_angular_speed: float = 1.0
     dead_zone: float = 0.08
+    axes: list[int] = field(default_factory=lambda: [0, 1, 3])
+    axis_signs: list[float] = field(default_factory=lambda: [1.0, -1.0, -1.0])
+    rotate_button: int = 4
     pause_button: int = 0
     relax_button: int = 1
     poll_period: float = 0.01
+    stick_travel: float = 0.02
+    stick_angle_travel: float = 0.35
 
 
 @dataclass
@@ -70,8 +109,11 @@ class MasterConfig:
             ``"lcm"`` (poses from LCM messages, so that a real master can connect).
         scale: Slave motion per unit of master motion (motion scaling, e.g. 0.2 = 5:1).
         angular_scale: Slave rotation per unit of master rotation.
+        world_from_master_rpy: Roll, pitch, yaw (rad) of the master's base frame in the
+            world: master increments are re-expressed by it (e.g. to align with the camera).
         lcm_url: The LCM URL (``memq://`` in tests).
-        channel: The LCM channel carrying the master pose.
+        channel: The LCM channel carrying the master pose (``lcmt_drake_signal``, see
+            :mod:`vf_drake.inputs.master`).
         timeout: Poses older than this (s) make the input stale.
         clutch: Start with the clutch engaged (motion passes) — false starts disengaged.
     """
@@ -79,6 +121,7 @@ class MasterConfig:
     source: str = "simulated"
     scale: float = 0.2
     angular_scale: float = 1.0
+    world_from_master_rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     lcm_url: str = "memq://"
     channel: str = "VF_MASTER_POSE"
     timeout: float = 0.1
@@ -99,19 +142,54 @@ class InputConfig:
         if self.source not in INPUT_SOURCES:
             fail("input.source", f"must be {format_choices(INPUT_SOURCES)}; got {self.source!r}")
         f = self.force
-        for name in ("admittance_linear", "admittance_angular", "cutoff_hz"):
+        if not f.sensor_frame:
+            fail("input.force.sensor_frame", "must name the F/T sensor's frame")
+        for name in (
+            "admittance_linear",
+            "admittance_angular",
+            "sample_period",
+            "cutoff_hz",
+            "force_range",
+            "torque_range",
+        ):
             positive(fail, f"input.force.{name}", getattr(f, name))
-        if not 1 <= f.filter_order <= 4:
-            fail("input.force.filter_order", f"must be 1 to 4; got {f.filter_order}")
+        if isinstance(f.filter_order, bool) or f.filter_order not in (1, 2, 3, 4):
+            fail("input.force.filter_order", f"must be 1 to 4; got {f.filter_order!r}")
         for name in ("force_noise", "torque_noise", "dead_band"):
             non_negative(fail, f"input.force.{name}", getattr(f, name))
         for name in ("force_bias", "torque_bias"):
             vector(fail, f"input.force.{name}", getattr(f, name))
         j = self.joystick
-        for name in ("max_speed", "max_angular_speed", "poll_period"):
+        if j.driven_by not in JOYSTICK_DRIVERS:
+            fail(
+                "input.joystick.driven_by",
+                f"must be {format_choices(JOYSTICK_DRIVERS)}; got {j.driven_by!r}",
+            )
+        for name in (
+            "max_speed",
+            "max_angular_speed",
+            "poll_period",
+            "stick_travel",
+            "stick_angle_travel",
+        ):
             positive(fail, f"input.joystick.{name}", getattr(j, name))
         if not 0 <= j.dead_zone < 1:
             fail("input.joystick.dead_zone", f"must be in [0, 1); got {j.dead_zone}")
+        if len(j.axes) != 3 or not all(isinstance(a, int) and a >= 0 for a in j.axes):
+            fail("input.joystick.axes", f"must be 3 gamepad axis indices ≥ 0; got {j.axes!r}")
+        if len(j.axis_signs) != 3 or not all(s in (1, -1) for s in j.axis_signs):
+            fail("input.joystick.axis_signs", f"must be 3 values of 1 or -1; got {j.axis_signs!r}")
+        buttons = {"rotate_button": j.rotate_button, "pause_button": j.pause_button}
+        buttons["relax_button"] = j.relax_button
+        for name, value in buttons.items():
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                fail(
+                    f"input.joystick.{name}", f"must be a gamepad button index ≥ 0; got {value!r}"
+                )
+        if len(set(buttons.values())) < 3:
+            fail(
+                "input.joystick", f"the rotate, pause and relax buttons must differ; got {buttons}"
+            )
         m = self.master
         if m.source not in MASTER_SOURCES:
             fail(
@@ -120,6 +198,9 @@ class InputConfig:
             )
         for name in ("scale", "angular_scale", "timeout"):
             positive(fail, f"input.master.{name}", getattr(m, name))
+        vector(fail, "input.master.world_from_master_rpy", m.world_from_master_rpy)
+        if not m.channel:
+            fail("input.master.channel", "must name an LCM channel")
 
 
 @dataclass

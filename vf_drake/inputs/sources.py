@@ -1,13 +1,33 @@
 """One place that wires the chosen input source between the surgeon and the controller.
 
 Every source ends in the same contract: ``user_input`` — the desired spatial velocity of the
-task's command frame, [ω; v] in world (rad/s, m/s) — and ``user_input_valid`` (1 = valid).
+task's command frame, [ω; v] in world (rad/s, m/s) — and ``user_input_valid`` (1 = valid; the
+controller holds while it is 0). The simulated surgeon drives each device the way a hand would:
+
+=========  ================================================================================
+source     what the surgeon's hand does (systems added, by name)
+=========  ================================================================================
+script     its twist is the input, always valid: an ideal device (``input``)
+force      pushes on the instrumented handle (``surgeon_hand`` → F/T ``input``)
+joystick   holds the stick (``surgeon_hand`` → ``input``), or a person moves the gamepad
+           in Meshcat (``driven_by: gamepad``); the joystick also drives ``relax``
+master     moves a motion-scaled master (``surgeon_hand`` → ``master_device`` → ``input``),
+           or a real master publishes its pose on LCM (``master_lcm``, ``source: lcm``;
+           the ``DrakeLcm`` to publish on is the ``input`` system's ``lcm`` attribute)
+=========  ================================================================================
 """
 
+from pydrake.lcm import DrakeLcm
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import INPUT_SOURCES
+from vf_drake.inputs.force_sensor import ForceSensor
+from vf_drake.inputs.joystick import Joystick
+from vf_drake.inputs.master import AddLcmMaster, MasterRobot, SimulatedMasterDevice
+from vf_drake.inputs.surgeon import HandOnHandle, HandOnJoystick, HandOnMaster
+from vf_drake.kinematics import TaskFrame
 
 
 def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state, *, meshcat, seed):
@@ -15,20 +35,92 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
 
     Args:
         source: ``"script"``, ``"force"``, ``"joystick"`` or ``"master"``.
-        scenario: The scenario (its ``input`` settings are used).
+        scenario: The scenario (its ``input`` settings and control period are used).
         surgeon: The :class:`~vf_drake.inputs.surgeon.SimulatedSurgeon` in the builder.
         plant: The controller's plant (kinematics of the sensor and command frames).
         task: The task (its command frame).
         robot_state: The robot's true [q; v] port.
         meshcat: The Meshcat the joystick reads, or None.
-        seed: The trial's seed (sensor noise).
+        seed: The trial's seed (unused: the sensor noise is a Drake RandomSource, seeded by
+            the context's random generator).
+
+    Raises:
+        ScenarioError: An unknown source, or a joystick driven by a gamepad without Meshcat.
+        ModelError: The force sensor's frame is not in the plant.
     """
+    del seed  # the noise comes from Drake's RandomSource and the context's seed
     if source not in INPUT_SOURCES:
         raise ScenarioError(
             f"field 'input.source': must be {format_choices(INPUT_SOURCES)}; got {source!r}"
         )
+    config = scenario.input
+    h = scenario.control_period
     if source == "script":
         # The surgeon's hand motion goes straight to the controller: an ideal input device.
         valid = builder.AddNamedSystem("input", ConstantVectorSource([1.0]))
         return surgeon.GetOutputPort("twist"), valid.get_output_port(), None
-    raise ScenarioError(f"input source '{source}' is not available yet")
+
+    if source == "force":
+        f = config.force
+        sensor_frame = TaskFrame("ft_sensor", f.sensor_frame)
+        sensor = builder.AddNamedSystem(
+            "input", ForceSensor(plant, task.command_frame(), f, period=f.sample_period)
+        )
+        hand = builder.AddNamedSystem(
+            "surgeon_hand",
+            HandOnHandle(
+                plant,
+                task.command_frame(),
+                sensor_frame,
+                f.admittance_linear,
+                f.admittance_angular,
+            ),
+        )
+        builder.Connect(surgeon.GetOutputPort("twist"), hand.GetInputPort("twist"))
+        builder.Connect(robot_state, hand.GetInputPort("robot_state"))
+        builder.Connect(hand.GetOutputPort("wrench"), sensor.GetInputPort("wrench"))
+        builder.Connect(robot_state, sensor.GetInputPort("robot_state"))
+        return sensor.GetOutputPort("user_input"), sensor.GetOutputPort("user_input_valid"), None
+
+    if source == "joystick":
+        j = config.joystick
+        if j.driven_by == "gamepad" and meshcat is None:
+            raise ScenarioError(
+                "field 'input.joystick.driven_by': 'gamepad' reads the gamepad in the Meshcat "
+                "window; run with --meshcat (or pass a Meshcat), or use 'surgeon'"
+            )
+        joystick = builder.AddNamedSystem("input", Joystick(j, meshcat))
+        if j.driven_by == "surgeon":
+            hand = builder.AddNamedSystem(
+                "surgeon_hand",
+                HandOnJoystick(
+                    j.max_speed,
+                    j.max_angular_speed,
+                    j.dead_zone,
+                    j.stick_travel,
+                    j.stick_angle_travel,
+                ),
+            )
+            for port in ("twist", "tremor_rate", "tremor"):
+                builder.Connect(surgeon.GetOutputPort(port), hand.GetInputPort(port))
+            builder.Connect(hand.GetOutputPort("deflection"), joystick.GetInputPort("deflection"))
+        return (
+            joystick.GetOutputPort("user_input"),
+            joystick.GetOutputPort("user_input_valid"),
+            joystick.GetOutputPort("relax"),
+        )
+
+    m = config.master
+    master = builder.AddNamedSystem("input", MasterRobot(m, period=h))
+    if m.source == "lcm":
+        master.lcm = DrakeLcm(m.lcm_url)  # kept on the system: tests and bridges publish here
+        AddLcmMaster(builder, master, master.lcm)
+    else:
+        R_WB = RotationMatrix(RollPitchYaw(m.world_from_master_rpy)).matrix()
+        hand = builder.AddNamedSystem("surgeon_hand", HandOnMaster(m.scale, m.angular_scale, R_WB))
+        device = builder.AddNamedSystem("master_device", SimulatedMasterDevice(period=h))
+        for port in ("twist", "tremor_rate"):
+            builder.Connect(surgeon.GetOutputPort(port), hand.GetInputPort(port))
+        builder.Connect(hand.GetOutputPort("master_twist"), device.GetInputPort("master_twist"))
+        builder.Connect(device.GetOutputPort("master_pose"), master.GetInputPort("master_pose"))
+    return master.GetOutputPort("user_input"), master.GetOutputPort("user_input_valid"), None

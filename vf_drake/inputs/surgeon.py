@@ -7,7 +7,9 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vf_drake.errors import ScenarioError
 from vf_drake.geometry import cross3, norm3
+from vf_drake.inputs.frames import FramePlacement
 from vf_drake.kinematics import TaskFrameEvaluator
 
 #: Sinusoids summed per axis for the tremor and the drift (band-limited noise, stateless).
@@ -55,6 +57,7 @@ class SimulatedSurgeon(LeafSystem):
         - twist
         - intent
         - tremor
+        - tremor_rate
 
     Input ports:
         robot_state: True [q; v] of the robot (the hand feels the real tool), size 2n.
@@ -67,6 +70,9 @@ class SimulatedSurgeon(LeafSystem):
         intent: The task's intent alone (what the surgeon means to do), size 6.
         tremor: The tremor displacement now, [rotation (rad); translation (m)], size 6 —
             the reference for the tremor-attenuation figure.
+        tremor_rate: The tremor's velocity alone, [ω; v] (rad/s, m/s), size 6 — the part of
+            ``twist`` that is the hand's physiological motion rather than its command: a
+            motion-scaled master sees it unscaled, a joystick as a displacement of the stick.
 
     Args:
         task: The :class:`~vf_drake.tasks.base.Task` (gives ``intent`` and its frames).
@@ -105,6 +111,7 @@ class SimulatedSurgeon(LeafSystem):
         self.DeclareVectorOutputPort("twist", 6, self._CalcTwist)
         self.DeclareVectorOutputPort("intent", 6, self._CalcIntent)
         self.DeclareVectorOutputPort("tremor", 6, self._CalcTremor)
+        self.DeclareVectorOutputPort("tremor_rate", 6, self._CalcTremorRate, {self.time_ticket()})
 
     def _phase(self, context) -> int:
         if not self._phase_port.HasValue(context):
@@ -140,10 +147,167 @@ class SimulatedSurgeon(LeafSystem):
             if length > 1e-12:
                 phase = 2.0 * math.pi * c.wobble_hz * t + self._wobble_phase
                 v = v + lateral * (c.wobble * speed * math.sin(phase) / length)
-        v = v + self._drift.value(t) + self._tremor.rate(t)
-        omega = omega + self._tremor_angular.rate(t)
-        output.SetFromVector(np.r_[omega, v])
+        v = v + self._drift.value(t)
+        output.SetFromVector(np.r_[omega, v] + self._tremor_rate(t))
+
+    def _tremor_rate(self, t: float) -> np.ndarray:
+        return np.r_[self._tremor_angular.rate(t), self._tremor.rate(t)]
+
+    def _CalcTremorRate(self, context, output: BasicVector):
+        output.SetFromVector(self._tremor_rate(context.get_time()))
 
     def _CalcTremor(self, context, output: BasicVector):
         t = context.get_time()
         output.SetFromVector(np.r_[self._tremor_angular.value(t), self._tremor.value(t)])
+
+
+class HandOnHandle(LeafSystem):
+    """The surgeon's hand on the instrumented handle: the wrench that makes the tool move.
+
+    In cooperative ("steady hand") control the tool moves at the admittance times the handle
+    wrench. The hand pushes with the inverse of that map: for the hand's twist V_C = [ω; v] of
+    the command frame C, the handle S must move at ω and v_S = v − ω × p_SC (p_SC from the
+    sensor origin to C, world), so the hand applies τ = ω / k_ω and f = v_S / k_v at S.
+
+    .. pydrake_system::
+
+        name: HandOnHandle
+        input_ports:
+        - twist
+        - robot_state
+        output_ports:
+        - wrench
+
+    Input ports:
+        twist: The hand's twist of the command frame, [ω; v] in world (rad/s, m/s), size 6 —
+            the surgeon's ``twist`` output.
+        robot_state: True [q; v] of the robot, size 2n.
+
+    Output ports:
+        wrench: The wrench the hand applies at the sensor origin, [τ; f] in world axes
+            (N·m, N), size 6 — Drake's SpatialForce order, rotation first.
+
+    Args:
+        plant: The controller's plant.
+        command_frame: The task's command frame (a TaskFrame).
+        sensor_frame: The TaskFrame of the F/T sensor.
+        admittance_linear: k_v ((m/s)/N), > 0.
+        admittance_angular: k_ω ((rad/s)/(N·m)), > 0.
+    """
+
+    def __init__(self, plant, command_frame, sensor_frame, admittance_linear, admittance_angular):
+        super().__init__()
+        if not (admittance_linear > 0 and admittance_angular > 0):
+            raise ScenarioError(
+                "field 'input.force': the admittance gains must be > 0; got "
+                f"{admittance_linear!r} and {admittance_angular!r}"
+            )
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._command = FramePlacement(plant, command_frame)
+        self._sensor = FramePlacement(plant, sensor_frame)
+        self._k_v = float(admittance_linear)
+        self._k_w = float(admittance_angular)
+        self._n = plant.num_positions()
+        self._twist = self.DeclareVectorInputPort("twist", 6)
+        self._state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
+        self.DeclareVectorOutputPort("wrench", 6, self._CalcWrench)
+
+    def _CalcWrench(self, context, output: BasicVector):
+        V = self._twist.Eval(context)
+        self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
+        p_WC = self._command.X_WF(self._plant_context).translation()
+        p_WS = self._sensor.X_WF(self._plant_context).translation()
+        omega = V[:3]
+        v_S = V[3:] - cross3(omega, p_WC - p_WS)
+        output.SetFromVector(np.r_[omega / self._k_w, v_S / self._k_v])
+
+
+class HandOnJoystick(LeafSystem):
+    """The surgeon's hand on a rate joystick: the stick deflection that asks for the twist.
+
+    The hand holds the stick where the joystick commands its deliberate twist (the twist
+    without tremor, over the full-scale speeds, pushed past the dead zone as a practised user
+    does); the tremor moves the stick by the hand's tremor displacement over the stick's
+    travel, so a rate joystick integrates it away.
+
+    .. pydrake_system::
+
+        name: HandOnJoystick
+        input_ports:
+        - twist
+        - tremor_rate
+        - tremor
+        output_ports:
+        - deflection
+
+    Input ports:
+        twist, tremor_rate, tremor: The surgeon's outputs of the same names (size 6 each).
+
+    Output ports:
+        deflection: Stick deflections [ωx, ωy, ωz, vx, vy, vz], size 6 (unclipped; the
+            joystick clips to [−1, 1]).
+
+    Args:
+        max_speed, max_angular_speed: The joystick's full-scale speeds (m/s, rad/s).
+        dead_zone: The joystick's dead zone (fraction of full scale).
+        travel, angle_travel: Hand displacement (m) and rotation (rad) at full deflection.
+    """
+
+    def __init__(self, max_speed, max_angular_speed, dead_zone, travel, angle_travel):
+        super().__init__()
+        self._rate_scale = 1.0 / np.r_[[max_angular_speed] * 3, [max_speed] * 3]
+        self._dead_zone = float(dead_zone)
+        self._displacement_scale = 1.0 / np.r_[[angle_travel] * 3, [travel] * 3]
+        self._twist = self.DeclareVectorInputPort("twist", 6)
+        self._tremor_rate = self.DeclareVectorInputPort("tremor_rate", 6)
+        self._tremor = self.DeclareVectorInputPort("tremor", 6)
+        self.DeclareVectorOutputPort("deflection", 6, self._CalcDeflection)
+
+    def _CalcDeflection(self, context, output: BasicVector):
+        wanted = self._rate_scale * (self._twist.Eval(context) - self._tremor_rate.Eval(context))
+        # The inverse of the dead zone: the hand pushes past it to get what it wants.
+        held = np.sign(wanted) * (self._dead_zone + (1.0 - self._dead_zone) * np.abs(wanted))
+        output.SetFromVector(held + self._displacement_scale * self._tremor.Eval(context))
+
+
+class HandOnMaster(LeafSystem):
+    """The surgeon's hand on a motion-scaled master: the master handle's twist.
+
+    To move the slave by its deliberate twist the hand moves the master by that twist over the
+    motion scale; the tremor is the hand's own and passes unscaled to the master (the slave
+    then sees it scaled down). The result is expressed in the master's base frame B.
+
+    .. pydrake_system::
+
+        name: HandOnMaster
+        input_ports:
+        - twist
+        - tremor_rate
+        output_ports:
+        - master_twist
+
+    Input ports:
+        twist, tremor_rate: The surgeon's outputs of the same names (size 6 each, world).
+
+    Output ports:
+        master_twist: The master handle's spatial velocity [ω; v] in B (rad/s, m/s), size 6.
+
+    Args:
+        scale, angular_scale: The master's motion scaling (slave per master motion).
+        R_WB: The master base's orientation in world (3×3).
+    """
+
+    def __init__(self, scale, angular_scale, R_WB):
+        super().__init__()
+        R_BW = np.asarray(R_WB, dtype=float).T
+        self._R_BW = R_BW
+        self._inverse_scale = np.r_[[1.0 / angular_scale] * 3, [1.0 / scale] * 3]
+        self._twist = self.DeclareVectorInputPort("twist", 6)
+        self._tremor_rate = self.DeclareVectorInputPort("tremor_rate", 6)
+        self.DeclareVectorOutputPort("master_twist", 6, self._CalcMasterTwist)
+
+    def _CalcMasterTwist(self, context, output: BasicVector):
+        tremor = self._tremor_rate.Eval(context)
+        V_W = self._inverse_scale * (self._twist.Eval(context) - tremor) + tremor
+        output.SetFromVector(np.r_[self._R_BW @ V_W[:3], self._R_BW @ V_W[3:]])

@@ -24,6 +24,7 @@ from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_sam
 from vf_drake.errors import FixtureError, ModelError, ScenarioError, format_choices
 from vf_drake.fixtures import MoveAlongLine, StayOnPoint
 from vf_drake.fixtures.base import REPRESENTATIONS
+from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
 
@@ -200,7 +201,7 @@ class PathFollowing(Task):
         remaining = self.curve.length - float(self.curve.arc_length(c.parameter))
         stop = self.config.stop_distance
         scale = min(max(remaining / stop, 0.0), 1.0) if stop > 0 else float(remaining > 0)
-        return np.r_[0.0, 0.0, 0.0, self.config.push_speed * scale * c.tangent]
+        return twist(0.0, self.config.push_speed * scale * c.tangent)
 
     # ------------------------------------------------------------------ scoring
 

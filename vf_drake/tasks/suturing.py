@@ -48,7 +48,7 @@ from vf_drake.fixtures import (
     StayOnPoint,
 )
 from vf_drake.fixtures.only_closer import OnlyCloser
-from vf_drake.geometry import cross3, norm3
+from vf_drake.geometry import cross3, norm3, twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
 from vf_drake.tasks.suturing_geometry import (
@@ -328,7 +328,7 @@ class Suturing(Task):
             if float(g.angle_of(tip.p_WF)) >= self._stop_angle:
                 return np.zeros(6)
             omega = self.context.surgeon.angular_speed * center.axis_W
-            return np.r_[omega, cross3(omega, tip.p_WF - center.p_WF)]
+            return twist(omega, cross3(omega, tip.p_WF - center.p_WF))
         phase = max(phase, 0)
         if phase in (ALIGN_TIP, ALIGN_PLANE):
             target, speed = g.entry_W, self.context.surgeon.speed
@@ -340,7 +340,7 @@ class Suturing(Task):
             self.context.surgeon.angular_speed,
             self._approach_angle,
         )
-        return np.r_[omega, v]
+        return twist(omega, v)
 
     # ---------------------------------------------------------------- metrics
 

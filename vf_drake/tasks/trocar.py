@@ -26,7 +26,7 @@ import numpy as np
 from vf_drake.checks import positive, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import FollowInput, PassThroughPoint
-from vf_drake.geometry import perpendicular_basis, unit
+from vf_drake.geometry import perpendicular_basis, twist, unit
 from vf_drake.problem import Phase
 from vf_drake.tasks.base import Series, Task, Visual
 from vf_drake.tasks.virtual_rcm import format_positions, scene_point, start_positions_on_cone
@@ -172,7 +172,7 @@ class Trocar(Task):
     def intent(self, t, kinematics, phase):
         point, velocity = self.target(t)
         tip = kinematics[self.tip.name].p_WF
-        return np.r_[0.0, 0.0, 0.0, velocity + self.config.steer_gain * (point - tip)]
+        return twist(0.0, velocity + self.config.steer_gain * (point - tip))
 
     def metrics(self, log, kinematics):
         tips = [kinematics(self.tip, q) for q in log.q]

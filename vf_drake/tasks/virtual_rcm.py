@@ -24,7 +24,7 @@ from pydrake.math import RigidTransform
 from vf_drake.checks import positive, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import RotateAroundLine, StayOnPoint
-from vf_drake.geometry import angle_between, perpendicular_basis, unit
+from vf_drake.geometry import angle_between, perpendicular_basis, twist, unit
 from vf_drake.kinematics import TaskFrame, joint_names
 from vf_drake.problem import Phase
 from vf_drake.tasks.base import Series, Task, Visual
@@ -155,7 +155,7 @@ class VirtualRcm(Task):
         axis = kinematics[self.tip.name].axis_W
         d = self.direction_W
         omega = self._rate * (d - float(d @ axis) * axis)
-        return np.r_[omega, 0.0, 0.0, 0.0]
+        return twist(omega, 0.0)
 
     def metrics(self, log, kinematics):
         tips = [kinematics(self.tip, q) for q in log.q]

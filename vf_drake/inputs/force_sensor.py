@@ -1,0 +1,233 @@
+"""ForceSensor: cooperative ("steady hand") admittance control from the handle's F/T sensor.
+
+The paper's robot reads the surgeon's hand through an ATI Nano43 6-axis F/T sensor on the tool
+handle (§22.4). Here the sensor reads the wrench applied at its frame S, with Gaussian noise and
+a constant bias in its own axes; it is zeroed (tared) at start with the hand off the handle;
+an admittance maps the reading to the handle's spatial velocity, which is shifted to the task's
+command frame C; and a Butterworth low-pass filter removes physiological tremor (8–12 Hz)
+before the command reaches the controller.
+
+::
+
+    wrench ──────▶ reading: R_SW, + bias + noise − tare, ──▶ Butterworth ──▶ user_input
+    robot_state ──▶          admittance, shift to C      └─ valid ───────▶ user_input_valid
+    RandomSource ─▶ (unit Gaussian, one sample per period)
+"""
+
+import math
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LinearSystem, RandomSource
+from scipy import signal
+
+from vf_drake.errors import ScenarioError
+from vf_drake.geometry import cross3, norm3
+from vf_drake.inputs.config import ForceSensorConfig
+from vf_drake.inputs.frames import FramePlacement
+from vf_drake.kinematics import TaskFrame
+
+
+def TremorFilter(cutoff_hz: float, order: int, period: float, channels: int = 6) -> LinearSystem:
+    """A discrete Butterworth low-pass filter, one per channel, as a Drake LinearSystem.
+
+    Designed with :func:`scipy.signal.butter` (bilinear transform, unit gain at 0 Hz) at the
+    sample rate 1/period and applied to each of ``channels`` independent signals.
+
+    Args:
+        cutoff_hz: The −3 dB frequency (Hz), below the Nyquist frequency 1/(2·period).
+        order: The filter order (1–4).
+        period: The sample period (s).
+        channels: The vector size filtered.
+
+    Raises:
+        ScenarioError: The cut-off is not below the Nyquist frequency.
+    """
+    nyquist = 0.5 / period
+    if not 0 < cutoff_hz < nyquist:
+        raise ScenarioError(
+            f"field 'input.force.cutoff_hz': must be in (0, {nyquist:g}) Hz (the Nyquist "
+            f"frequency of the {period:g} s period); got {cutoff_hz!r}"
+        )
+    zeros, poles, gain = signal.butter(
+        order, cutoff_hz, btype="low", output="zpk", fs=1.0 / period
+    )
+    A, B, C, D = signal.zpk2ss(zeros, poles, gain)
+    eye = np.eye(channels)
+    return LinearSystem(
+        np.kron(eye, A), np.kron(eye, B), np.kron(eye, C), np.kron(eye, D), time_period=period
+    )
+
+
+class ForceSensorReading(LeafSystem):
+    """The F/T sensor's reading and the admittance map, before the tremor filter.
+
+    .. pydrake_system::
+
+        name: ForceSensorReading
+        input_ports:
+        - wrench
+        - robot_state
+        - noise
+        output_ports:
+        - measured_wrench
+        - desired_twist
+        - valid
+
+    Input ports:
+        wrench: The wrench applied at the sensor origin, [τ; f] in world axes (N·m, N), size 6.
+        robot_state: True [q; v] of the robot, size 2n (the sensor's and C's poses).
+        noise: Unit Gaussian samples, size 6 (scaled by the noise standard deviations).
+
+    Output ports:
+        measured_wrench: What the sensor reports, [τ; f] in sensor axes (N·m, N), size 6: the
+            applied wrench plus bias and noise, minus the tare.
+        desired_twist: The admittance's spatial velocity of the command frame, [ω; v] in world
+            (rad/s, m/s), size 6; zero while the reading is invalid.
+        valid: 1 while the reading is finite and within the sensor's range, else 0; size 1.
+
+    The tare (the reading with the hand off the handle at t = 0: bias plus that sample's noise)
+    is latched by an initialization event.
+    """
+
+    def __init__(self, plant, command_frame: TaskFrame, config: ForceSensorConfig):
+        super().__init__()
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._sensor = FramePlacement(plant, TaskFrame("ft_sensor", config.sensor_frame))
+        self._command = FramePlacement(plant, command_frame)
+        self._n = plant.num_positions()
+        self._bias = np.r_[config.torque_bias, config.force_bias].astype(float)
+        self._sigma = np.r_[[config.torque_noise] * 3, [config.force_noise] * 3]
+        self._k_w = config.admittance_angular
+        self._k_v = config.admittance_linear
+        self._force_dead_band = config.dead_band
+        self._torque_dead_band = config.dead_band * 0.01
+        self._range = np.r_[[config.torque_range] * 3, [config.force_range] * 3]
+        self._tare_enabled = config.tare
+
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self._state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
+        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._tare = self.DeclareDiscreteState(6)
+        self.DeclareVectorOutputPort("measured_wrench", 6, self._CalcMeasured)
+        self.DeclareVectorOutputPort("desired_twist", 6, self._CalcTwist)
+        self.DeclareVectorOutputPort("valid", 1, self._CalcValid)
+        self.DeclareInitializationDiscreteUpdateEvent(self._Tare)
+
+    def _Tare(self, context, discrete_state):
+        offset = self._bias + self._sigma * self._noise.Eval(context)
+        discrete_state.get_mutable_vector(self._tare).SetFromVector(
+            offset if self._tare_enabled else np.zeros(6)
+        )
+
+    def _measure(self, context):
+        """Returns (measured wrench in sensor axes, R_WS) at the context's state."""
+        self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
+        R_WS = self._sensor.X_WF(self._plant_context).rotation().matrix()
+        W = self._wrench.Eval(context)
+        measured = np.r_[R_WS.T @ W[:3], R_WS.T @ W[3:]]
+        measured += self._bias + self._sigma * self._noise.Eval(context)
+        return measured - context.get_discrete_state(self._tare).value(), R_WS
+
+    def _valid(self, measured) -> bool:
+        return bool(np.all(np.isfinite(measured)) and np.all(np.abs(measured) <= self._range))
+
+    def _CalcMeasured(self, context, output: BasicVector):
+        output.SetFromVector(self._measure(context)[0])
+
+    def _CalcValid(self, context, output: BasicVector):
+        output.SetFromVector([1.0 if self._valid(self._measure(context)[0]) else 0.0])
+
+    def _CalcTwist(self, context, output: BasicVector):
+        measured, R_WS = self._measure(context)
+        if not self._valid(measured):
+            # Zero, not NaN: the filter downstream must stay finite through a dropout.
+            output.SetFromVector(np.zeros(6))
+            return
+        tau_W = R_WS @ _dead_band(measured[:3], self._torque_dead_band)
+        f_W = R_WS @ _dead_band(measured[3:], self._force_dead_band)
+        omega = self._k_w * tau_W
+        v_S = self._k_v * f_W
+        # The handle S moves at [ω; v_S]; the command frame C, rigidly attached, at v_S + ω × p_SC.
+        p_WS = self._sensor.X_WF(self._plant_context).translation()
+        p_WC = self._command.X_WF(self._plant_context).translation()
+        output.SetFromVector(np.r_[omega, v_S + cross3(omega, p_WC - p_WS)])
+
+
+class ForceSensor(Diagram):
+    """Cooperative admittance control: handle wrench → filtered desired velocity of C.
+
+    .. pydrake_system::
+
+        name: ForceSensor
+        input_ports:
+        - wrench
+        - robot_state
+        output_ports:
+        - user_input
+        - user_input_valid
+        - measured_wrench
+
+    Input ports:
+        wrench: The wrench the hand applies at the sensor frame's origin, [τ; f] in world axes
+            (N·m, N), size 6 (e.g. :class:`~vf_drake.inputs.surgeon.HandOnHandle`'s output,
+            or a real sensor's reading re-expressed in world).
+        robot_state: True [q; v] of the robot, size 2n.
+
+    Output ports:
+        user_input: The desired spatial velocity of the task's command frame, [ω; v] in world
+            (rad/s, m/s), size 6: ω = k_ω τ and v = k_v f + ω × p_SC (admittance at the handle,
+            shifted to C), low-pass filtered (Butterworth, ``cutoff_hz``).
+        user_input_valid: 1 while the reading is finite and within range, else 0 (the robot
+            holds), size 1.
+        measured_wrench: The sensor's reading, [τ; f] in sensor axes, tared (N·m, N), size 6.
+
+    The sensor samples, and the filter runs, once per ``period`` (``config.sample_period`` in
+    a scenario), whatever the control period.
+
+    Args:
+        plant: The controller's plant (it must have ``config.sensor_frame``).
+        command_frame: The task's command frame.
+        config: A :class:`~vf_drake.inputs.config.ForceSensorConfig`.
+        period: The sample period (s).
+
+    Raises:
+        ModelError: The plant has no frame ``config.sensor_frame``.
+        ScenarioError: The filter's cut-off is not below the Nyquist frequency.
+    """
+
+    def __init__(self, plant, command_frame: TaskFrame, config: ForceSensorConfig, period: float):
+        super().__init__()
+        if not (math.isfinite(period) and period > 0):
+            raise ScenarioError(f"the force sensor's period must be > 0 s; got {period!r}")
+        self.config = config
+        builder = DiagramBuilder()
+        reading = builder.AddNamedSystem(
+            "reading", ForceSensorReading(plant, command_frame, config)
+        )
+        noise = builder.AddNamedSystem(
+            "noise", RandomSource(RandomDistribution.kGaussian, 6, period)
+        )
+        tremor_filter = builder.AddNamedSystem(
+            "tremor_filter", TremorFilter(config.cutoff_hz, config.filter_order, period)
+        )
+        builder.Connect(noise.get_output_port(), reading.GetInputPort("noise"))
+        builder.Connect(reading.GetOutputPort("desired_twist"), tremor_filter.get_input_port())
+        builder.ExportInput(reading.GetInputPort("wrench"), "wrench")
+        builder.ExportInput(reading.GetInputPort("robot_state"), "robot_state")
+        builder.ExportOutput(tremor_filter.get_output_port(), "user_input")
+        builder.ExportOutput(reading.GetOutputPort("valid"), "user_input_valid")
+        builder.ExportOutput(reading.GetOutputPort("measured_wrench"), "measured_wrench")
+        builder.BuildInto(self)
+
+
+def _dead_band(x: np.ndarray, width: float) -> np.ndarray:
+    """x shrunk toward zero by ``width`` in magnitude (zero inside the band)."""
+    if width <= 0:
+        return x
+    length = norm3(x)
+    if length <= width:
+        return np.zeros(3)
+    return x * ((length - width) / length)
