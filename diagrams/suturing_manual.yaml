@@ -44,7 +44,7 @@ task: !SuturingTask
   penetration_depth: 3.0e-4  # substep 3 pushes the tip 0.3 mm into the tissue
   manual: true               # no fixtures: the free-hand baseline of Table 22.1
 control_period: 0.001
-plant: {mode: kinematic, time_step: 0.001}
+plant: {mode: dynamic, time_step: 0.001}
 duration: 20.0
 seed: 0
 trials: 1

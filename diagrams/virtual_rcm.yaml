@@ -39,7 +39,7 @@ task: !VirtualRcmTask
 control_period: 0.001
 # Kinematic by default (the getting-started notebook and several tests rely on it); the targets
 # are measured on the dynamic plant with --plant dynamic.
-plant: {mode: kinematic, time_step: 0.001}
+plant: {mode: dynamic, time_step: 0.001}
 duration: 10.0
 seed: 0
 trials: 1

@@ -15,7 +15,7 @@ fi
 if [ "$#" -gt 0 ]; then
   exec .venv/bin/vf-drake simulate "$@"
 fi
-for scenario in virtual_rcm; do
+for scenario in path_following virtual_rcm trocar suturing suturing_manual; do
   echo "== ${scenario}"
   .venv/bin/vf-drake simulate "${scenario}"
   echo

@@ -18,7 +18,7 @@ def _scenario(name, **overrides):
 def test_diagram_has_named_systems_and_no_meshcat_by_default():
     diagram = MakeDiagram(_scenario("virtual_rcm"))
     names = {s.get_name() for s in diagram.GetSystems()}
-    assert {"controller", "surgeon", "robot", "log.state", "log.status"} <= names
+    assert {"controller", "surgeon", "plant", "servo_feedforward", "log", "log.signals"} <= names
     assert not any("meshcat" in n.lower() for n in names)
 
 
@@ -40,7 +40,9 @@ def test_every_scenario_runs_briefly_in_both_plant_modes(name, mode):
 
 
 def test_kinematic_robot_follows_the_command_exactly():
-    result = RunScenario(_scenario("virtual_rcm", duration=0.05), progress=False)
+    scenario = _scenario("virtual_rcm", duration=0.05)
+    scenario.plant.mode = "kinematic"
+    result = RunScenario(scenario, progress=False)
     log = result.logs[0]
     # Logged before each tick: the robot is exactly where the last tick sent it.
     np.testing.assert_allclose(log.q, log.q_cmd, atol=1e-15)
@@ -96,10 +98,13 @@ def test_the_tool_trace_is_drawn(tmp_path):
 
 
 def test_simulation_handles_expose_the_parts():
-    sim = BuildSimulation(_scenario("virtual_rcm"))
+    scenario = _scenario("virtual_rcm")
+    scenario.plant.mode = "kinematic"
+    sim = BuildSimulation(scenario)
     assert sim.controller.fixture_names() == ["pivot", "cone"]
     assert sim.sim_plant is None and sim.visualizer is None
-    assert set(sim.loggers) >= {"state", "status", "fixture_errors", "user_input", "tremor"}
+    assert set(sim.log_layout) >= {"state", "status", "fixture_errors", "user_input", "tremor"}
+    assert sim.log_layout["status"].stop - sim.log_layout["status"].start == 4
 
 
 def test_the_active_phase_is_named_in_meshcat():

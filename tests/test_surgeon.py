@@ -50,6 +50,8 @@ def sample(system, outputs, times, q=None, model=None, inputs=None):
     rows = {name: [] for name in outputs}
     for t in times:
         context.SetTime(t)
+        if context.num_discrete_state_groups():  # a sampled system: take its sample at t
+            context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
         for name in outputs:
             rows[name].append(system.GetOutputPort(name).Eval(context).copy())
     return {name: np.array(v) for name, v in rows.items()}

@@ -30,7 +30,9 @@ def _angle(a, b) -> float:
 
 
 def _scenario(name="suturing", **overrides):
-    return LoadScenario(DIAGRAMS_DIR / f"{name}.yaml", **overrides)
+    scenario = LoadScenario(DIAGRAMS_DIR / f"{name}.yaml", **overrides)
+    scenario.plant.mode = "kinematic"  # fast; the dynamic targets are measured by the CLI
+    return scenario
 
 
 def _task(scenario):
@@ -300,8 +302,8 @@ def test_the_surgeon_aims_at_each_substep_target(task, built):
         ("goal_tolerance", 5e-4, "must be < penetration_depth (0.0003 m), or substep 3 would "
          "end before the tip goes in; got 0.0005"),
         ("representation", "round", "must be 'exact' or 'polyhedral'; got 'round'"),
-        ("tip_frame", "tip", "no task frame 'tip'; valid choices: 'needle_tip' or "
-         "'needle_center'"),
+        ("tip_frame", "tip", "no task frame 'tip'; valid choices: 'needle_center' or "
+         "'needle_tip'"),
         ("exit_frame", "", "needs the name of a frame of the scene"),
     ],
 )  # fmt: skip

@@ -83,11 +83,8 @@ def _simulate(args) -> int:
     from vf_drake.scenario import LoadScenario
     from vf_drake.simulation import Kinematics, RunScenario
 
-    scenario = LoadScenario(
-        ScenarioPath(args.scenario),
-        duration=args.duration,
-        control_period=args.control_period,
-    )
+    path = ScenarioPath(args.scenario)
+    scenario = LoadScenario(path, duration=args.duration, control_period=args.control_period)
     if args.plant:
         scenario.plant.mode = args.plant
     if args.input:
@@ -98,15 +95,20 @@ def _simulate(args) -> int:
 
         meshcat = StartMeshcat(args.meshcat_host)
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
-    result = RunScenario(
-        scenario,
-        trials=args.trials,
-        seed=args.seed,
-        meshcat=meshcat,
-        record=args.record,
-        log_path=args.log,
-        realtime_rate=1.0 if args.meshcat else 0.0,
-    )
+    try:
+        result = RunScenario(
+            scenario,
+            trials=args.trials,
+            seed=args.seed,
+            meshcat=meshcat,
+            record=args.record,
+            log_path=args.log,
+            realtime_rate=1.0 if args.meshcat else 0.0,
+        )
+    except VfDrakeError as e:  # found while building (a model, a frame, a fixture): name the file
+        if str(path) in str(e) or scenario.source_path in str(e):
+            raise
+        raise type(e)(f"{path}: {e}") from None
     if args.metrics:
         Path(args.metrics).write_text(json.dumps(result.metrics, indent=2) + "\n")
     if args.plot:

@@ -1,5 +1,6 @@
 """VirtualFixtureController: the virtual-fixture control law as a Drake LeafSystem."""
 
+import math
 import time
 
 import numpy as np
@@ -62,7 +63,9 @@ class VirtualFixtureController(LeafSystem):
             reason and the fixtures involved.
 
     A hold latches the measured position at its first tick and commands it until a tick may
-    move again.
+    move again; a hold on a non-finite or jumping reading (``STATE_JUMP``: a joint read moving
+    faster than ``safety.max_joint_jump_factor`` × its rate limit) latches the last commanded
+    position instead, so a spike is never commanded.
 
     Args:
         plant: The controlled robot's finalized MultibodyPlant (see
@@ -115,6 +118,11 @@ class VirtualFixtureController(LeafSystem):
         self._status_state = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
         self._errors_state = self.DeclareDiscreteState(max(num_fixtures, 1))
         self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
+        # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
+        self._reading_state = self.DeclareDiscreteState(np.r_[np.zeros(n), -1.0])
+        limits = self.problem.joint_limits
+        self._joint_names = limits.names
+        self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
         self._report_state = self.DeclareAbstractState(
             AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
         )
@@ -149,6 +157,9 @@ class VirtualFixtureController(LeafSystem):
         state.get_mutable_discrete_state(self._command_state).set_value(
             np.concatenate((q, np.zeros(self._n)))
         )
+        state.get_mutable_discrete_state(self._reading_state).set_value(
+            np.r_[q, context.get_time()]
+        )
 
     def _Tick(self, context, state):
         start = time.perf_counter()
@@ -170,11 +181,19 @@ class VirtualFixtureController(LeafSystem):
             status[5] >= 0.0 and gap > self.problem.safety.late_tick_factor * self.control_period
         )
         status[5] = now
+        jump = self._Jump(q, now, discrete.get_mutable_vector(self._reading_state))
         result = self.problem.Solve(
-            q, user, self.control_period, phase=phase, relax=relax, input_valid=valid and not late
+            q,
+            user,
+            self.control_period,
+            phase=phase,
+            relax=relax,
+            input_valid=valid and not late and jump is None,
         )
         report = result.report
-        if late:
+        if jump is not None:
+            report = jump
+        elif late:
             # The step's linearisation and rate limits assume one period since the last tick.
             report = TickReport(
                 Status.LATE_TICK,
@@ -189,8 +208,10 @@ class VirtualFixtureController(LeafSystem):
             status[4] = 0.0
         else:
             if status[4] == 0.0:
-                # Latch the hold where the robot is (or, if q is unreadable, where it was sent).
-                command[:n] = q if np.all(np.isfinite(q)) else command[:n] + command[n:]
+                # Latch the hold where the robot is (or, if q is unreadable or a spike, where it
+                # was sent).
+                readable = jump is None and np.all(np.isfinite(q))
+                command[:n] = q if readable else command[:n] + command[n:]
             command[n:] = 0.0
             status[4] = 1.0
         discrete.get_mutable_vector(self._errors_state).SetFromVector(
@@ -204,6 +225,37 @@ class VirtualFixtureController(LeafSystem):
         status[1] = report.residual
         status[3] = report.solve_time_us
         status[2] = (time.perf_counter() - start) * 1e6
+
+    def _Jump(self, q, now, reading) -> TickReport | None:
+        """A STATE_JUMP hold if a joint's reading moved faster than it can since the last one.
+
+        ``reading`` holds the previous finite reading and its time; it is updated here.
+        """
+        n = self._n
+        if self.problem.safety.max_joint_jump_factor <= 0.0 or not math.isfinite(float(q.sum())):
+            return None  # NaN and ±inf: the problem holds (NON_FINITE); the reading stays
+        previous = reading.get_mutable_value()
+        moved = np.abs(q - previous[:n])
+        elapsed = max(now - previous[n], self.control_period)
+        checked = previous[n] >= 0.0
+        previous[:n] = q
+        previous[n] = now
+        if not checked:
+            return None
+        too_far = moved > self._jump_rate * elapsed
+        if not too_far.any():
+            return None
+        jumped = np.flatnonzero(too_far)
+        worst = jumped[np.argmax(moved[jumped] / self.problem.joint_limits.rate[jumped])]
+        names = [self._joint_names[i] for i in jumped]
+        return TickReport(
+            Status.STATE_JUMP,
+            (),
+            f"the reading of {names} jumped ({self._joint_names[worst]} by {moved[worst]:.3g} in "
+            f"{elapsed * 1e3:.3g} ms, over {self.problem.safety.max_joint_jump_factor:g}× its "
+            "rate limit): a sensor spike; holding where the robot was sent",
+            np.zeros(n),
+        )
 
     def SetInitialCommand(self, context, q0) -> None:
         """Sets the command state to [q0; 0] (rad, m), e.g. before the first tick.

@@ -10,7 +10,7 @@
                                    └─▶ SceneGraph ─▶ MeshcatVisualizer, FixtureVisualizer
 
 Every system is named (``controller``, ``surgeon``, ``input``, ``robot``, ``plant``,
-``sequencer``, ``log.<signal>``), so ``diagram.GetSubsystemByName(...)`` finds it.
+``sequencer``, ``log``), so ``diagram.GetSubsystemByName(...)`` finds it.
 """
 
 from dataclasses import dataclass, field
@@ -27,13 +27,14 @@ from pydrake.geometry import (
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.controller import VirtualFixtureController
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
+from vf_drake.keep_clear_config import AddToPhases, BuildKeepClear
 from vf_drake.kinematics import TaskFrame, joint_names
 from vf_drake.robot_systems import AddEncoderNoise, KinematicRobot, ServoFeedforward
 from vf_drake.scene import AddScene, InitialPositions
@@ -86,7 +87,8 @@ class Simulation:
         model: The controller's :class:`ControlModel`.
         task: The :class:`~vf_drake.tasks.base.Task`.
         controller: The :class:`~vf_drake.controller.VirtualFixtureController`.
-        loggers: Signal name → VectorLogSink (see :data:`vf_drake.logs.ARRAYS`).
+        logger: The VectorLogSink of every logged signal, side by side.
+        log_layout: Signal name → its columns in ``logger``'s data (see :mod:`vf_drake.logs`).
         visualizer: The MeshcatVisualizer, or None.
         sim_plant: The dynamic plant, or None in kinematic mode.
     """
@@ -95,7 +97,8 @@ class Simulation:
     model: ControlModel
     task: object
     controller: VirtualFixtureController
-    loggers: dict = field(default_factory=dict)
+    logger: object = None
+    log_layout: dict = field(default_factory=dict)
     visualizer: object = None
     sim_plant: object = None
 
@@ -121,8 +124,15 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     n = plant.num_positions()
     h = scenario.control_period
     task = MakeTask(
-        scenario.task, TaskContext(plant, model.q0, model.task_frames, scenario.surgeon)
+        scenario.task,
+        TaskContext(plant, model.q0, model.task_frames, scenario.surgeon, model.diagram),
     )
+    # The scenario's keep_clear fixtures join every phase of the task.
+    clear = [
+        BuildKeepClear(c, plant, model.scene, field_name=f"keep_clear[{i}]")
+        for i, c in enumerate(scenario.keep_clear)
+    ]
+    phases = AddToPhases(task.phases(), clear)
 
     builder = DiagramBuilder()
     limits = JointLimits.FromPlant(
@@ -132,7 +142,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         "controller",
         VirtualFixtureController(
             plant,
-            phases=task.phases(),
+            phases=phases,
             control_period=h,
             joint_limits=limits,
             command_frame=task.command_frame(),
@@ -161,7 +171,6 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     if relax is not None:
         builder.Connect(relax, controller.GetInputPort("relax"))
 
-    phases = task.phases()
     if len(phases) > 1:
         sequencer = builder.AddNamedSystem("sequencer", Sequencer(phases, period=h))
         builder.Connect(
@@ -186,14 +195,19 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         "intent": surgeon.GetOutputPort("intent"),
         "tremor": surgeon.GetOutputPort("tremor"),
     }
-    loggers = {}
-    for name, port in signals.items():
-        logger = LogVectorOutput(port, builder, publish_period=h)
-        logger.set_name(f"log.{name}")
-        loggers[name] = logger
+    # One log of every signal, side by side: one publish per tick instead of one per signal.
+    sizes = [port.size() for port in signals.values()]
+    mux = builder.AddNamedSystem("log.signals", Multiplexer(sizes))
+    for i, port in enumerate(signals.values()):
+        builder.Connect(port, mux.get_input_port(i))
+    logger = LogVectorOutput(mux.get_output_port(), builder, publish_period=h)
+    logger.set_name("log")
+    offsets = np.cumsum([0, *sizes])
+    layout = {name: slice(a, b) for name, a, b in zip(signals, offsets[:-1], offsets[1:])}
 
     visualizer = None
     if meshcat is not None:
+        from vf_drake.clearance_visualizer import AddClearanceVisualizer
         from vf_drake.visualization import FixtureVisualizer
 
         visualizer = MeshcatVisualizer.AddToBuilder(
@@ -205,10 +219,11 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         )
         builder.Connect(robot_state, view.GetInputPort("robot_state"))
         builder.Connect(phase, view.GetInputPort("phase"))
+        AddClearanceVisualizer(builder, meshcat, phases, model, robot_state)
 
     diagram = builder.Build()
     diagram.set_name(scenario.name or "vf_drake")
-    return Simulation(diagram, model, task, controller, loggers, visualizer, sim_plant)
+    return Simulation(diagram, model, task, controller, logger, layout, visualizer, sim_plant)
 
 
 def _AddRobot(builder, scenario, controller, n):

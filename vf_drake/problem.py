@@ -236,7 +236,9 @@ class VirtualFixtureProblem:
         self.plant.SetPositions(context, q)
         kinematics = {name: ev.Calc(context) for name, ev in self._phase_evaluators[phase]}
         V_user = np.asarray(V_user, dtype=float)
-        user_ok = math.isfinite(float(V_user.sum()))
+        # The sum is the fast test; finite entries whose sum overflows (1e308) are finite, and
+        # the range check below refuses them as out of range rather than "not finite".
+        user_ok = math.isfinite(float(V_user.sum())) or bool(np.isfinite(V_user).all())
         V = V_user if user_ok else self._zero6
         command = self.command_frame.name
         turning = bool(V[:3].any())

@@ -227,11 +227,14 @@ class FixtureProgram:
                 f"fixtures returned {C.shape[0]} bound rows, their bound_dimension say "
                 f"{self._bound_rows}"
             )
-        # One sum over everything: NaN and ±inf (and overflow of absurd values) all show up.
-        if not math.isfinite(float(M.sum() + t.sum() + C.sum() + d.sum() + q.sum())):
+        # One sum of squares over everything: NaN, ±inf, and values so absurd (≳ 1e154) that
+        # the program's products overflow (a prismatic joint read as 1e300 m) all show up.
+        if not math.isfinite(_squares(M) + _squares(t) + _squares(C) + _squares(d) + _squares(q)):
             bad = tuple(s.fixture.name for s, r in zip(self._slots, rows) if not _finite_rows(r))
             what = f"fixtures {list(bad)}" if bad else "the robot state"
-            return TickReport(Status.NON_FINITE, bad, f"non-finite values from {what}", zero)
+            return TickReport(
+                Status.NON_FINITE, bad, f"non-finite or overflowing values from {what}", zero
+            )
 
         singular = self._near_singular(rows)
         if singular:
@@ -285,7 +288,7 @@ class FixtureProgram:
                 solve_time_us=solve_us,
             )
         dq = self._result.get_x_val() * unit
-        return self._check(rows, dq, radii, solve_us, tolerance_scale, unit, M, t, C @ dq + d)
+        return self._check(rows, dq, radii, solve_us, tolerance_scale, unit, M, t, C, d)
 
     def _update_bound(self, slot, r, scale, inv_unit):
         """Writes one slot's bound; returns (bound in SI, the violation the check accepts).
@@ -355,7 +358,7 @@ class FixtureProgram:
         for slot, r in zip(self._slots, rows):
             C = r.bound_matrix
             k = C.shape[0]
-            if k == 0:
+            if k == 0 or not slot.fixture.checks_rank:
                 continue
             if k == 1:
                 row = C[0]
@@ -385,8 +388,8 @@ class FixtureProgram:
             culprits = [s.fixture.name for s in self._bounded]
         return tuple(culprits)
 
-    def _check(self, rows, dq, radii, solve_us, scale, unit, M, t, e) -> TickReport:
-        """Checks the step against every bound and the objective; e = C Δq + d, stacked."""
+    def _check(self, rows, dq, radii, solve_us, scale, unit, M, t, C, d) -> TickReport:
+        """Checks the step against every bound and the objective (C, d: the stacked bounds)."""
         n = self.num_joints
         zero = np.zeros(n)
         tol = self.safety.bound_tolerance
@@ -399,6 +402,10 @@ class FixtureProgram:
                 zero,
                 solve_time_us=solve_us,
             )
+        # Within tolerance of the box, the step is projected onto it: the solver's slack must
+        # not let a joint creep past its limit tick after tick. The bounds are checked after.
+        np.clip(dq, self._lo, self._hi, out=dq)
+        e = C @ dq + d
         violated = [
             slot.fixture.name
             for slot, (bound, slot_tol) in zip(self._slots, radii)
@@ -457,14 +464,17 @@ def _bound_violation(slot: _Slot, e: np.ndarray, bound) -> float:
     return max(0.0, float((slot.facets @ e).max()) - bound)
 
 
+def _squares(x: np.ndarray) -> float:
+    """Σ x², over every entry: NaN, inf, or inf by overflow for entries ≳ 1e154."""
+    return float(np.vdot(x, x))
+
+
 def _finite_rows(r: FixtureRows) -> bool:
     return math.isfinite(
-        float(
-            r.objective_matrix.sum()
-            + r.objective_target.sum()
-            + r.bound_matrix.sum()
-            + r.bound_offset.sum()
-        )
+        _squares(r.objective_matrix)
+        + _squares(r.objective_target)
+        + _squares(r.bound_matrix)
+        + _squares(r.bound_offset)
     )
 
 

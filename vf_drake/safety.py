@@ -40,6 +40,9 @@ class Status(enum.IntEnum):
     RESIDUAL_TOO_LARGE = 10
     #: The tick came more than ``late_tick_factor`` periods after the last one (loop overrun).
     LATE_TICK = 11
+    #: A joint's reading moved faster than ``max_joint_jump_factor`` × its rate limit since the
+    #: last tick (an encoder spike); the robot holds where it was last sent, not at the reading.
+    STATE_JUMP = 12
 
     @property
     def reason(self) -> str:
@@ -71,6 +74,11 @@ class SafetyLimits:
             action. 10 by default.
         late_tick_factor: A tick later than this many control periods after the previous one
             holds (the loop overran). 1.5 by default.
+        max_joint_jump_factor: Hold if a joint's measured position changed by more than this
+            multiple of its rate limit × the time since the previous tick: no joint moves that
+            fast, so the reading is a spike. 3 by default; 0 disables the check (e.g. for
+            encoder noise larger than q̇_max h). A step that persists is trusted after one
+            held tick: the check catches spikes, not a slipped encoder.
     """
 
     max_input_speed: float = 0.1
@@ -80,6 +88,7 @@ class SafetyLimits:
     max_residual_ratio: float = 1.0
     relax_scale: float = 10.0
     late_tick_factor: float = 1.5
+    max_joint_jump_factor: float = 3.0
 
     def __post_init__(self):
         def fail(name, message):
@@ -99,6 +108,7 @@ class SafetyLimits:
         ):
             positive(fail, prefix + name, getattr(self, name))
         non_negative(fail, prefix + "min_singular_value", self.min_singular_value)
+        non_negative(fail, prefix + "max_joint_jump_factor", self.max_joint_jump_factor)
 
 
 @dataclass(frozen=True)

@@ -22,11 +22,15 @@ from pydrake.common.yaml import yaml_load_typed
 from vf_drake.checks import non_negative, positive, vector
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
+from vf_drake.keep_clear_config import KeepClearConfig
 from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
 
 PLANT_MODES = ("kinematic", "dynamic")
+
+#: Largest scenario file read (bytes): a scenario is a few kB; a bigger file is refused unread.
+MAX_SCENARIO_BYTES = 1 << 20
 
 
 @dataclass
@@ -146,6 +150,8 @@ class Scenario:
         description: One line for ``vf-drake list``.
         robot, tool, phantoms, task_frames: The scene.
         task: The fixtures (``!FixtureListTask``) or an application task.
+        keep_clear: Robot geometry kept clear of the environment in every phase of the task
+            (:mod:`vf_drake.keep_clear_config`), e.g. the tool ≥ 2 mm from a table.
         surgeon: The simulated surgeon's intent, tremor, drift and aim error.
         input: How the surgeon's motion reaches the controller: force sensor, joystick,
             master robot or script.
@@ -166,6 +172,7 @@ class Scenario:
     phantoms: dict[str, PhantomConfig] = field(default_factory=dict)
     task_frames: list[TaskFrameConfig] = field(default_factory=list)
     task: TaskConfig = field(default_factory=FixtureListTask)
+    keep_clear: list[KeepClearConfig] = field(default_factory=list)
     surgeon: SurgeonConfig = field(default_factory=SurgeonConfig)
     input: InputConfig = field(default_factory=InputConfig)
     control_period: float = 1e-3
@@ -198,8 +205,14 @@ def LoadScenario(path, **overrides) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
+    size = path.stat().st_size
+    if size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(
+            f"{path}: is {size / 2**20:.3g} MiB; a scenario file may be at most "
+            f"{MAX_SCENARIO_BYTES // 2**20} MiB"
+        )
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"{path}: cannot be read ({e})") from None
     scenario = LoadScenarioText(text, origin=str(path))
@@ -271,6 +284,11 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     scenario.input.check(fail)
     scenario.surgeon.check(fail)
     scenario.task.check(fail, names)
+    clear = [k.name for k in scenario.keep_clear]
+    for i, entry in enumerate(scenario.keep_clear):
+        entry.check(fail, f"keep_clear[{i}].")
+        if clear.count(entry.name) > 1:
+            fail(f"keep_clear[{i}].name", f"'{entry.name}' is used twice")
 
 
 def scenario_task_names() -> list[str]:

@@ -5,6 +5,7 @@ kinematics and geometry queries), the visualised kinematic robot, and the dynami
 so their joints are the same joints in the same order.
 """
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
 from vf_drake.errors import ModelError, ScenarioError, format_choices
-from vf_drake.kinematics import joint_names
+from vf_drake.kinematics import frame_names, joint_names
 from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser
 
 
@@ -73,6 +74,27 @@ def model_path(ref: str, base: Path) -> Path:
     return path if path.is_absolute() else (base / path)
 
 
+def _naming_the_file(function):
+    """Prefixes a ModelError or ScenarioError raised by ``function`` with the scenario's file.
+
+    ``function``'s second argument is the scenario; its ``source_path`` (set by LoadScenario)
+    is the file. A message that already starts with it is left as it is.
+    """
+
+    @functools.wraps(function)
+    def wrapper(plant, scenario, *args, **kwargs):
+        try:
+            return function(plant, scenario, *args, **kwargs)
+        except (ModelError, ScenarioError) as e:
+            origin = getattr(scenario, "source_path", "")
+            if not origin or str(e).startswith(origin):
+                raise
+            raise type(e)(f"{origin}: {e}") from None
+
+    return wrapper
+
+
+@_naming_the_file
 def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None = None) -> Scene:
     """Adds the scenario's robot, tool and phantoms to ``plant``, welds them, and finalizes.
 
@@ -108,9 +130,17 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
         plant.WeldFrames(plant.world_frame(), frame, _pose(phantom.pose))
         phantoms[key] = instance
     plant.Finalize()
+    known = frame_names(plant)
+    for i, task_frame in enumerate(scenario.task_frames):
+        if task_frame.frame and task_frame.frame not in known:
+            raise ModelError(
+                f"task_frames[{i}].frame: no frame '{task_frame.frame}' in the scene; "
+                f"valid choices: {format_choices(known)}"
+            )
     return Scene(plant, robot, tool, phantoms)
 
 
+@_naming_the_file
 def InitialPositions(plant: MultibodyPlant, scenario) -> np.ndarray:
     """Returns q0 (rad or m): the plant's default positions with the scenario's overrides.
 

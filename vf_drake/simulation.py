@@ -155,21 +155,16 @@ class _InterruptedError(Exception):
 
 
 def _ExtractLog(sim, context, scenario, seed) -> TrialLog:
-    data = {}
-    times = None
-    for name, logger in sim.loggers.items():
-        log = logger.FindLog(context)
-        data[name] = log.data().T.copy()
-        if times is None or len(log.sample_times()) < len(times):
-            times = log.sample_times().copy()
-    k = len(times)
+    log = sim.logger.FindLog(context)
+    rows = log.data().T
+    data = {name: rows[:, columns].copy() for name, columns in sim.log_layout.items()}
     n = sim.model.plant.num_positions()
-    state = data.pop("state")[:k]
+    state = data.pop("state")
     values = {
-        "t": times,
+        "t": log.sample_times().copy(),
         "q": state[:, :n],
         "v": state[:, n:],
-        **{name: data[name][:k] for name in data},
+        **data,
     }
     for name in ("input_valid", "phase"):
         values[name] = values[name][:, 0] if values[name].ndim == 2 else values[name]

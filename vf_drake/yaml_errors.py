@@ -6,6 +6,8 @@ become mappings) and walked alongside the schema to find the first value that do
 """
 
 import dataclasses
+import re
+import reprlib
 import types
 import typing
 
@@ -40,15 +42,41 @@ def explain_yaml_error(error: Exception, text: str, schema) -> str:
         return f"not valid YAML{where}: {problem}"
     try:
         raw = yaml.load(text, Loader=_TaggedLoader)
+        if raw is None:
+            return "the file holds no settings (it is empty or only comments)"
+        found = _find_problem(raw, schema, "")
+        unknown = _UNKNOWN_FIELDS.search(str(error))
+        if not found and unknown:
+            found = _find_unknown(raw, unknown.group(1), "")
     except yaml.YAMLError as e:
         return explain_yaml_error(e, text, schema)
-    if raw is None:
-        raw = {}
-    found = _find_problem(raw, schema, "")
+    except RecursionError:
+        return "refused: lists or mappings nested too deeply (hundreds of levels)"
     if found:
         return found
     first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
     return first_line
+
+
+#: Drake's message for keys its own schema types (e.g. a Transform) do not know.
+_UNKNOWN_FIELDS = re.compile(r"The fields \['([^']+)'")
+
+
+def _find_unknown(value, key: str, path: str) -> str | None:
+    """The path of the first mapping that holds ``key``, as an unknown-field message."""
+    if isinstance(value, dict):
+        if key in value:
+            return f"field '{path + '.' if path else ''}{key}': unknown field"
+        items = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items() if k != "!")
+    elif isinstance(value, list):
+        items = ((f"{path}[{i}]", v) for i, v in enumerate(value))
+    else:
+        return None
+    for where, item in items:
+        found = _find_unknown(item, key, where)
+        if found:
+            return found
+    return None
 
 
 def _find_problem(value, schema, path: str) -> str | None:
@@ -125,5 +153,11 @@ def _find_problem(value, schema, path: str) -> str | None:
 def _show(value) -> str:
     if isinstance(value, dict) and "!" in value:
         return f"a '!{value['!']}' value"
-    text = repr(value)
+    # Bounded: an alias bomb ("billion laughs") is small as YAML and astronomic as a repr.
+    text = _SHORT.repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxdict = 3, 6, 6
+_SHORT.maxstring = _SHORT.maxother = 60

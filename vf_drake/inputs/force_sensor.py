@@ -23,7 +23,7 @@ from pydrake.systems.primitives import LinearSystem, RandomSource
 from scipy import signal
 
 from vf_drake.errors import ScenarioError
-from vf_drake.geometry import cross3, norm3
+from vf_drake.geometry import cross3, norm3, twist
 from vf_drake.inputs.config import ForceSensorConfig
 from vf_drake.inputs.frames import FramePlacement
 from vf_drake.kinematics import TaskFrame
@@ -127,7 +127,7 @@ class ForceSensorReading(LeafSystem):
         self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
         R_WS = self._sensor.X_WF(self._plant_context).rotation().matrix()
         W = self._wrench.Eval(context)
-        measured = np.r_[R_WS.T @ W[:3], R_WS.T @ W[3:]]
+        measured = twist(R_WS.T @ W[:3], R_WS.T @ W[3:])
         measured += self._bias + self._sigma * self._noise.Eval(context)
         return measured - context.get_discrete_state(self._tare).value(), R_WS
 
@@ -153,7 +153,7 @@ class ForceSensorReading(LeafSystem):
         # The handle S moves at [ω; v_S]; the command frame C, rigidly attached, at v_S + ω × p_SC.
         p_WS = self._sensor.X_WF(self._plant_context).translation()
         p_WC = self._command.X_WF(self._plant_context).translation()
-        output.SetFromVector(np.r_[omega, v_S + cross3(omega, p_WC - p_WS)])
+        output.SetFromVector(twist(omega, v_S + cross3(omega, p_WC - p_WS)))
 
 
 class ForceSensor(Diagram):

@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vf_drake.errors import ScenarioError
+from vf_drake.geometry import twist
 from vf_drake.inputs.config import JoystickConfig
 
 #: The six simulated or slider axes, in the order of the ``deflection`` port.
@@ -173,8 +174,8 @@ class Joystick(LeafSystem):
             ]
         )
         if _pressed(list(gamepad.button_values), c.rotate_button):
-            return np.r_[sticks, 0.0, 0.0, 0.0]
-        return np.r_[0.0, 0.0, 0.0, sticks]
+            return twist(sticks, 0.0)
+        return twist(0.0, sticks)
 
     # ----------------------------------------------------------------- outputs
 

@@ -26,6 +26,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
 from vf_drake.errors import ScenarioError
+from vf_drake.geometry import twist
 from vf_drake.inputs.config import MasterConfig
 
 #: The ``coord`` names of a master message's entries; the clutch entry is optional.
@@ -167,10 +168,10 @@ class MasterRobot(LeafSystem):
         rotation_B = delta.angle() * delta.axis()
         translation_B = X_BM.translation() - x[_P]
         c = self.config
-        return np.r_[
+        return twist(
             c.angular_scale * (self._R_WB @ rotation_B) / dt,
             c.scale * (self._R_WB @ translation_B) / dt,
-        ]
+        )
 
     def _CalcUserInput(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._state).value()[_TWIST])

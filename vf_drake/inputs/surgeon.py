@@ -79,9 +79,10 @@ class SimulatedSurgeon(LeafSystem):
         plant: The controller's plant (for the kinematics the intent needs).
         config: A :class:`~vf_drake.inputs.config.SurgeonConfig`.
         seed: The trial's random seed.
+        sample_period: How often the hand is sampled (s); 1 ms by default.
     """
 
-    def __init__(self, task, plant, config, *, seed: int):
+    def __init__(self, task, plant, config, *, seed: int, sample_period: float = 1e-3):
         super().__init__()
         self._task = task
         self._plant = plant
@@ -108,10 +109,21 @@ class SimulatedSurgeon(LeafSystem):
 
         self._state_port = self.DeclareVectorInputPort("robot_state", 2 * n)
         self._phase_port = self.DeclareVectorInputPort("phase", 1)
-        self.DeclareVectorOutputPort("twist", 6, self._CalcTwist)
-        self.DeclareVectorOutputPort("intent", 6, self._CalcIntent)
-        self.DeclareVectorOutputPort("tremor", 6, self._CalcTremor)
-        self.DeclareVectorOutputPort("tremor_rate", 6, self._CalcTremorRate, {self.time_ticket()})
+        # The hand is sampled at 1 kHz whatever the control period, so that a sensor's filter
+        # sees the tremor (8–12 Hz) without aliasing; every output is one sample.
+        self._sample = self.DeclareDiscreteState(24)
+        self.DeclareInitializationDiscreteUpdateEvent(self._Sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._Sample)
+        for i, name in enumerate(("twist", "intent", "tremor", "tremor_rate")):
+            self.DeclareVectorOutputPort(name, 6, self._SliceOutput(6 * i), {self.xd_ticket()})
+
+    def _SliceOutput(self, start: int):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(
+                context.get_discrete_state(self._sample).value()[start : start + 6]
+            )
+
+        return calc
 
     def _phase(self, context) -> int:
         if not self._phase_port.HasValue(context):
@@ -119,23 +131,12 @@ class SimulatedSurgeon(LeafSystem):
         value = self._phase_port.Eval(context)[0]
         return round(value) if math.isfinite(value) else 0
 
-    def _kinematics(self, context) -> dict:
+    def _Sample(self, context, discrete_state):
+        t = context.get_time()
         q = self._state_port.Eval(context)[: self._n]
         self._plant.SetPositions(self._plant_context, q)
-        return {name: ev.Calc(self._plant_context) for name, ev in self._frames.items()}
-
-    def _intent(self, context, kinematics) -> np.ndarray:
-        return np.asarray(
-            self._task.intent(context.get_time(), kinematics, self._phase(context)), dtype=float
-        )
-
-    def _CalcIntent(self, context, output: BasicVector):
-        output.SetFromVector(self._intent(context, self._kinematics(context)))
-
-    def _CalcTwist(self, context, output: BasicVector):
-        t = context.get_time()
-        kinematics = self._kinematics(context)
-        intent = self._intent(context, kinematics)
+        kinematics = {name: ev.Calc(self._plant_context) for name, ev in self._frames.items()}
+        intent = np.asarray(self._task.intent(t, kinematics, self._phase(context)), dtype=float)
         c = self.config
         omega = self._R_aim @ intent[:3]
         v = self._R_aim @ intent[3:]
@@ -147,18 +148,15 @@ class SimulatedSurgeon(LeafSystem):
             if length > 1e-12:
                 phase = 2.0 * math.pi * c.wobble_hz * t + self._wobble_phase
                 v = v + lateral * (c.wobble * speed * math.sin(phase) / length)
-        v = v + self._drift.value(t)
-        output.SetFromVector(np.r_[omega, v] + self._tremor_rate(t))
-
-    def _tremor_rate(self, t: float) -> np.ndarray:
-        return np.r_[self._tremor_angular.rate(t), self._tremor.rate(t)]
-
-    def _CalcTremorRate(self, context, output: BasicVector):
-        output.SetFromVector(self._tremor_rate(context.get_time()))
-
-    def _CalcTremor(self, context, output: BasicVector):
-        t = context.get_time()
-        output.SetFromVector(np.r_[self._tremor_angular.value(t), self._tremor.value(t)])
+        sample = discrete_state.get_mutable_vector(self._sample).get_mutable_value()
+        rate_angular, rate = self._tremor_angular.rate(t), self._tremor.rate(t)
+        sample[0:3] = omega + rate_angular
+        sample[3:6] = v + self._drift.value(t) + rate
+        sample[6:12] = intent
+        sample[12:15] = self._tremor_angular.value(t)
+        sample[15:18] = self._tremor.value(t)
+        sample[18:21] = rate_angular
+        sample[21:24] = rate
 
 
 class HandOnHandle(LeafSystem):

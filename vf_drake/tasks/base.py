@@ -74,10 +74,13 @@ class TaskContext:
         q0: The initial joint positions (rad or m).
         task_frames: The scenario's task frames, by name.
         surgeon: The scenario's :class:`~vf_drake.inputs.config.SurgeonConfig`.
+        diagram: The built Diagram holding ``plant`` and its SceneGraph (the control model),
+            for tasks that query geometry (e.g. in their metrics); None if not available.
     """
 
-    def __init__(self, plant, q0: np.ndarray, task_frames: dict, surgeon):
+    def __init__(self, plant, q0: np.ndarray, task_frames: dict, surgeon, diagram=None):
         self.plant = plant
+        self.diagram = diagram
         self.q0 = np.asarray(q0, dtype=float)
         self.task_frames = dict(task_frames)
         self.surgeon = surgeon

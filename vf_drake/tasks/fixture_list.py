@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import non_negative, vector
+from vf_drake.checks import non_negative, task_frame, vector
 from vf_drake.fixture_config import BuildFixture, FixtureConfig
 from vf_drake.problem import Phase
 from vf_drake.tasks.base import Task
@@ -34,11 +34,7 @@ class FixtureListTask:
             fail("task.fixtures", "a FixtureListTask needs at least one fixture")
         names = [f.name for f in self.fixtures]
         for i, f in enumerate(self.fixtures):
-            if f.frame not in frame_names:
-                fail(
-                    f"task.fixtures[{i}].frame",
-                    f"no task frame '{f.frame}'; valid choices: {sorted(frame_names)}",
-                )
+            task_frame(fail, f"task.fixtures[{i}].frame", f.frame, frame_names)
             if names.count(f.name) > 1:
                 fail(f"task.fixtures[{i}].name", f"'{f.name}' is used twice")
         vector(fail, "task.velocity", self.velocity)

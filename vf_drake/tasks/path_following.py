@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import non_negative, positive
+from vf_drake.checks import choice, integer, non_negative, positive, task_frame
 from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
-from vf_drake.errors import FixtureError, ModelError, ScenarioError, format_choices
+from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import MoveAlongLine, StayOnPoint
 from vf_drake.fixtures.base import REPRESENTATIONS
 from vf_drake.geometry import twist
@@ -83,8 +83,7 @@ class PathFollowingTask:
     def check(self, fail, frame_names) -> None:
         for name in ("tip_frame", "shaft_frame"):
             value = getattr(self, name)
-            if value not in frame_names:
-                fail(f"task.{name}", f"no task frame '{value}'; valid choices: {frame_names}")
+            task_frame(fail, f"task.{name}", value, frame_names)
         if self.tip_frame == self.shaft_frame:
             fail("task.shaft_frame", "must differ from task.tip_frame")
         if not self.plane_frame:
@@ -95,15 +94,10 @@ class PathFollowingTask:
             if len(v) != 2 or not all(math.isfinite(x) for x in v):
                 fail(f"task.vertices[{i}]", f"must be 2 finite numbers [x, y] (m); got {v!r}")
         positive(fail, "task.sample_spacing", self.sample_spacing, upper=0.1)
-        if not isinstance(self.degree, int) or not 1 <= self.degree <= 7:
-            fail("task.degree", f"must be an integer from 1 to 7; got {self.degree!r}")
+        integer(fail, "task.degree", self.degree, 1, 7)
         positive(fail, "task.shaft_offset", self.shaft_offset, upper=1.0)
         positive(fail, "task.tolerance", self.tolerance, upper=0.01)
-        if self.representation not in REPRESENTATIONS:
-            fail(
-                "task.representation",
-                f"must be {format_choices(REPRESENTATIONS)}; got {self.representation!r}",
-            )
+        choice(fail, "task.representation", self.representation, REPRESENTATIONS)
         positive(fail, "task.push_speed", self.push_speed, upper=0.05)
         non_negative(fail, "task.stop_distance", self.stop_distance, upper=0.1)
         positive(fail, "task.end_threshold", self.end_threshold, upper=0.01)

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RotationMatrix
 
-from vf_drake.checks import non_negative, positive
-from vf_drake.errors import FixtureError, ModelError, ScenarioError, format_choices
+from vf_drake.checks import choice, non_negative, positive, task_frame
+from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import (
     FollowInput,
     Line,
@@ -135,11 +135,7 @@ class SuturingTask:
         """Calls ``fail(field, message)`` on the first bad value; ``frame_names``: task frames."""
         for name in ("tip_frame", "center_frame"):
             value = getattr(self, name)
-            if value not in frame_names:
-                fail(
-                    f"task.{name}",
-                    f"no task frame '{value}'; valid choices: {format_choices(frame_names)}",
-                )
+            task_frame(fail, f"task.{name}", value, frame_names)
         for name in ("entry_frame", "exit_frame"):
             if not getattr(self, name):
                 fail(f"task.{name}", "needs the name of a frame of the scene")
@@ -154,11 +150,7 @@ class SuturingTask:
                 f"must be < penetration_depth ({self.penetration_depth:g} m), or substep 3 "
                 f"would end before the tip goes in; got {self.goal_tolerance:g}",
             )
-        if self.representation not in REPRESENTATIONS:
-            fail(
-                "task.representation",
-                f"must be {format_choices(REPRESENTATIONS)}; got {self.representation!r}",
-            )
+        choice(fail, "task.representation", self.representation, REPRESENTATIONS)
         positive(fail, "task.approach_distance", self.approach_distance, upper=0.1)
         positive(fail, "task.approach_angle_deg", self.approach_angle_deg, upper=90.0)
         positive(fail, "task.penetration_speed", self.penetration_speed, upper=0.1)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import positive, vector
+from vf_drake.checks import positive, task_frame, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import FollowInput, PassThroughPoint
 from vf_drake.geometry import perpendicular_basis, twist, unit
@@ -72,8 +72,7 @@ class TrocarTask:
     start: str = "on_port"
 
     def check(self, fail, frame_names) -> None:
-        if self.tip_frame not in frame_names:
-            fail("task.tip_frame", f"no task frame '{self.tip_frame}'; valid: {frame_names}")
+        task_frame(fail, "task.tip_frame", self.tip_frame, frame_names)
         vector(fail, "task.port", self.port)
         positive(fail, "task.tolerance", self.tolerance, upper=0.01)
         positive(fail, "task.path_radius", self.path_radius, upper=0.1)

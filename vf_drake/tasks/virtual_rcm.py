@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RigidTransform
 
-from vf_drake.checks import positive, vector
+from vf_drake.checks import positive, task_frame, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import RotateAroundLine, StayOnPoint
 from vf_drake.geometry import angle_between, perpendicular_basis, twist, unit
@@ -71,8 +71,7 @@ class VirtualRcmTask:
     start: str = "on_cone"
 
     def check(self, fail, frame_names) -> None:
-        if self.tip_frame not in frame_names:
-            fail("task.tip_frame", f"no task frame '{self.tip_frame}'; valid: {frame_names}")
+        task_frame(fail, "task.tip_frame", self.tip_frame, frame_names)
         vector(fail, "task.pivot", self.pivot)
         vector(fail, "task.direction", self.direction, nonzero=True)
         positive(fail, "task.cone_angle_deg", self.cone_angle_deg, upper=89.0)

@@ -1,0 +1,386 @@
+"""Hostile and broken scenario and model files (issue 9): refused with one line, never run.
+
+Beyond the table of tests/test_scenario.py: wrong types and unknown keys at every level,
+absurd numbers, deep nesting, a huge file, binary junk, non-UTF-8 text, alias bombs
+("billion laughs"), ``!!python/...`` tags, ``package://`` URLs that escape, missing or broken
+model files and models without the named frames. Each must raise a
+:class:`~vf_drake.errors.VfDrakeError` whose message is one line naming the file and the field,
+and ``vf-drake simulate`` must print that line alone and exit with status 2.
+"""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from vf_drake.cli import main
+from vf_drake.diagram import BuildSimulation
+from vf_drake.errors import ModelError, ScenarioError, VfDrakeError
+from vf_drake.scenario import MAX_SCENARIO_BYTES, LoadScenario
+
+TIP = "task_frames: [{name: tip, frame: tool_tip}]\n"
+FIXTURE = "{type: StayOnPoint, name: hold, frame: tip}"
+TASK = TIP + f"task: !FixtureListTask {{fixtures: [{FIXTURE}]}}\n"
+
+
+def _bomb(field: str) -> str:
+    """A billion laughs (10⁹ leaves from 9 anchors) as the value of ``field``."""
+    levels = ["&a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    for i in range(1, 9):
+        levels.append(f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]")
+    return f"{field}: [" + ", ".join(levels) + "]\n"
+
+
+#: (id, file text, the field (or reason) the one-line message must contain) — refused on load.
+REFUSED_ON_LOAD = [
+    # Wrong types.
+    ("period_string", "control_period: fast\n", "field 'control_period': expected a number"),
+    ("period_bool", "control_period: true\n", "field 'control_period': expected a number"),
+    ("trials_float", "trials: 1.5\n", "field 'trials': expected an integer; got 1.5"),
+    ("robot_list", "robot: [1, 2]\n", "field 'robot': expected a mapping of RobotConfig"),
+    ("robot_null", "robot: null\n", "field 'robot': expected a mapping of RobotConfig"),
+    ("frames_mapping", "task_frames: {a: 1}\n", "field 'task_frames': expected a list"),
+    (
+        "joint_string",
+        "robot: {initial_positions: {stage_x: far}}\n",
+        "field 'robot.initial_positions.stage_x': expected a number; got 'far'",
+    ),
+    (
+        "gravity_number",
+        "plant: {gravity_compensation: 3}\n",
+        "field 'plant.gravity_compensation': expected true or false; got 3",
+    ),
+    (
+        "axis_scalar",
+        "task_frames: [{name: tip, frame: tool_tip, axis: 1}]\n",
+        "field 'task_frames[0].axis': expected a list; got 1",
+    ),
+    ("top_list", "- 1\n- 2\n", "field '(top level)': expected a mapping of Scenario"),
+    ("top_scalar", "hello\n", "field '(top level)': expected a mapping of Scenario"),
+    ("empty", "", "the file holds no settings"),
+    ("comments_only", "# nothing here\n", "the file holds no settings"),
+    # Unknown keys at every level.
+    ("unknown_top", "robto: {}\n", "field 'robto': unknown field of Scenario"),
+    ("unknown_robot", "robot: {modle: x}\n", "field 'robot.modle': unknown field of RobotConfig"),
+    ("unknown_tool", "tool: {bdy: tool}\n", "field 'tool.bdy': unknown field of ToolConfig"),
+    (
+        "unknown_phantom",
+        "phantoms: {skin: {poze: {}}}\n",
+        "field 'phantoms.skin.poze': unknown field of PhantomConfig",
+    ),
+    (
+        "unknown_pose",
+        "robot: {base_pose: {translaton: [0, 0, 0]}}\n",
+        "field 'robot.base_pose.translaton': unknown field",
+    ),
+    (
+        "unknown_task_frame",
+        "task_frames: [{name: tip, frmae: tool_tip}]\n",
+        "field 'task_frames[0].frmae': unknown field of TaskFrameConfig",
+    ),
+    ("unknown_pd", "plant: {pd: {kp: 1}}\n", "field 'plant.pd.kp': unknown field of PdGains"),
+    (
+        "unknown_force",
+        "input: {force: {gain: 1}}\n",
+        "field 'input.force.gain': unknown field of ForceSensorConfig",
+    ),
+    (
+        "unknown_surgeon",
+        "surgeon: {sped: 1}\n",
+        "field 'surgeon.sped': unknown field of SurgeonConfig",
+    ),
+    (
+        "unknown_safety",
+        "safety: {max_speed: 1}\n",
+        "field 'safety.max_speed': unknown field of SafetyLimits",
+    ),
+    (
+        "unknown_task_key",
+        TIP + "task: !FixtureListTask {fixturez: []}\n",
+        "field 'task.fixturez': unknown field of FixtureListTask",
+    ),
+    (
+        "unknown_fixture_key",
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, tolrance: 1}]}\n",
+        "field 'task.fixtures[0].tolrance': unknown field of FixtureConfig",
+    ),
+    # Absurd numbers.
+    ("period_huge", "control_period: 1.0e308\n", "field 'control_period': must be ≤ 1"),
+    ("period_negative", "control_period: -0.001\n", "field 'control_period': must be a finite"),
+    ("period_minus_zero", "control_period: -0.0\n", "field 'control_period': must be a finite"),
+    ("period_nan", "control_period: .nan\n", "field 'control_period': must be a finite"),
+    ("duration_inf", "duration: .inf\n", "field 'duration': must be a finite number > 0"),
+    ("duration_minus_inf", "duration: -.inf\n", "field 'duration': must be a finite number > 0"),
+    ("trials_huge", "trials: 100000000\n", "field 'trials': must be an integer from 1 to 1000"),
+    ("seed_negative", "seed: -1\n", "field 'seed': must be an integer ≥ 0"),
+    ("time_step_zero", "plant: {time_step: 0}\n", "field 'plant.time_step': must be a finite"),
+    (
+        "rate_scale_huge",
+        "robot: {rate_scale: 1.0e308}\n",
+        "field 'robot.rate_scale': must be ≤ 10",
+    ),
+    ("gain_negative", "plant: {pd: {revolute_kp: -5}}\n", "field 'plant.pd.revolute_kp'"),
+    ("bound_tolerance_nan", "safety: {bound_tolerance: .nan}\n", "field 'safety.bound_tolerance'"),
+    ("late_factor_negative", "safety: {late_tick_factor: -1}\n", "'safety.late_tick_factor'"),
+    ("jump_factor_inf", "safety: {max_joint_jump_factor: .inf}\n", "max_joint_jump_factor"),
+    ("joint_inf", "robot: {initial_positions: {stage_x: .inf}}\n", "initial_positions.stage_x"),
+    ("sample_period_zero", "input: {force: {sample_period: 0}}\n", "'input.force.sample_period'"),
+    ("surgeon_speed_nan", "surgeon: {speed: .nan}\n", "field 'surgeon.speed'"),
+    ("axis_zero", "task_frames: [{name: t, frame: tool_tip, axis: [0, 0, 0]}]\n", "axis'"),
+    # Deep nesting, alias bombs and executable tags.
+    ("nested_lists", "name: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    ("nested_maps", "name: " + "{a: " * 3000 + "1" + "}" * 3000 + "\n", "nested too deeply"),
+    ("laughs_top", _bomb("lol"), "field 'lol': unknown field of Scenario"),
+    ("laughs_string", _bomb("description"), "field 'description': expected a string"),
+    ("laughs_vector", TIP + "task: !FixtureListTask\n  " + _bomb("velocity"), "task.velocity"),
+    ("python_apply", "name: !!python/object/apply:os.system ['echo pwned']\n", "not valid YAML"),
+    ("python_name", "name: !!python/name:os.system\n", "not valid YAML"),
+    ("python_new", "name: !!python/object/new:os.system [echo pwned]\n", "not valid YAML"),
+    ("unknown_tag", "task: !Exec {cmd: ls}\n", "field 'task': unknown type tag '!Exec'"),
+    # Model references that escape their package or name no file.
+    ("escape_dots", "robot: {model: 'package://vf_drake/../../etc/passwd'}\n", "escapes its"),
+    ("escape_absolute", "robot: {model: 'package://vf_drake//etc/passwd'}\n", "escapes its"),
+    (
+        "escape_encoded",
+        "robot: {model: 'package://vf_drake/%2e%2e/%2e%2e/etc/passwd'}\n",
+        "field 'robot.model': no model file at 'package://vf_drake/%2e%2e/%2e%2e/etc/passwd'",
+    ),
+    ("escape_other_package", "tool: {model: 'package://drake/x.sdf'}\n", "unknown package"),
+    ("file_url", "robot: {model: 'file:///etc/passwd'}\n", "only package://vf_drake/"),
+    ("http_url", "robot: {model: 'https://example.com/a.sdf'}\n", "only package://vf_drake/"),
+    ("missing_robot", "robot: {model: missing/robot.sdf}\n", "field 'robot.model': no model file"),
+    ("missing_tool", "tool: {model: missing/tool.sdf}\n", "field 'tool.model': no model file"),
+    (
+        "missing_phantom",
+        "phantoms: {skin: {model: package://vf_drake/phantoms/nope.sdf}}\n",
+        "field 'phantoms.skin.model': no model file",
+    ),
+    ("empty_robot", "robot: {model: ''}\n", "field 'robot.model': a model file or package://"),
+]
+
+
+def _write(tmp_path, text, name="hostile.yaml"):
+    path = tmp_path / name
+    path.write_bytes(text if isinstance(text, bytes) else textwrap.dedent(text).encode())
+    return path
+
+
+def _assert_one_line_naming(error: Exception, path, expected: str):
+    message = str(error)
+    assert isinstance(error, VfDrakeError), type(error)
+    assert "\n" not in message, message
+    assert message.startswith(f"{path}: "), message
+    assert expected in message, message
+    assert len(message) < 600, message
+
+
+@pytest.mark.parametrize(
+    "text, expected", [c[1:] for c in REFUSED_ON_LOAD], ids=[c[0] for c in REFUSED_ON_LOAD]
+)
+def test_hostile_files_are_refused_on_load_with_one_line(tmp_path, text, expected):
+    path = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as info:
+        LoadScenario(path)
+    _assert_one_line_naming(info.value, path, expected)
+
+
+def test_a_huge_file_is_refused_unread(tmp_path):
+    path = tmp_path / "huge.yaml"
+    with path.open("w") as f:
+        f.write("# " + "x" * (MAX_SCENARIO_BYTES + 10) + "\n")
+    with pytest.raises(ScenarioError) as info:
+        LoadScenario(path)
+    _assert_one_line_naming(info.value, path, "a scenario file may be at most 1 MiB")
+
+
+@pytest.mark.parametrize(
+    "data, expected",
+    [
+        (bytes(range(256)) * 4, "cannot be read ('utf-8' codec can't decode byte 0x80"),
+        (b"name: caf\xe9\n", "cannot be read ('utf-8' codec can't decode byte 0xe9"),
+        (b"\x00\x01\x02name: x\n", "not valid YAML"),
+    ],
+    ids=["binary", "latin1", "control_characters"],
+)
+def test_binary_and_non_utf8_files_are_refused(tmp_path, data, expected):
+    path = _write(tmp_path, data)
+    with pytest.raises(ScenarioError) as info:
+        LoadScenario(path)
+    _assert_one_line_naming(info.value, path, expected)
+
+
+def test_yaml_tags_run_no_code(tmp_path):
+    marker = tmp_path / "pwned"
+    for tag in ("!!python/object/apply:os.system", "!!python/object/new:os.system"):
+        path = _write(tmp_path, f"name: {tag} ['touch {marker}']\n")
+        with pytest.raises(ScenarioError):
+            LoadScenario(path)
+    assert not marker.exists()
+
+
+def test_a_symlink_out_of_the_package_is_refused(tmp_path, monkeypatch):
+    import vf_drake.scene as scene
+
+    models = tmp_path / "models"
+    (models / "robots").mkdir(parents=True)
+    outside = tmp_path / "outside.sdf"
+    outside.write_text("<sdf version='1.9'/>")
+    (models / "robots" / "arm.sdf").symlink_to(outside)
+    monkeypatch.setattr(scene, "MODELS_DIR", models)
+    path = _write(tmp_path, "robot: {model: 'package://vf_drake/robots/arm.sdf'}\n")
+    with pytest.raises(ScenarioError) as info:
+        LoadScenario(path)
+    _assert_one_line_naming(info.value, path, "escapes its package folder")
+
+
+# -------------------------------------------------------------- refused when the scene is built
+
+BROKEN_SDF = "<sdf version='1.9'><model name='broken'><link name='a'></model>"
+NOT_A_MODEL = "this is not a robot\n"
+NO_FRAMES = (
+    "<sdf version='1.9'><model name='blob'><link name='blob'><inertial><mass>1</mass>"
+    "</inertial></link></model></sdf>"
+)
+
+#: (id, {model file name: text}, scenario text, the field the message must name).
+REFUSED_ON_BUILD = [
+    ("broken_sdf", {"robot.sdf": BROKEN_SDF}, "robot: {model: robot.sdf}\n" + TASK, "robot.model"),
+    (
+        "not_a_model",
+        {"robot.urdf": NOT_A_MODEL},
+        "robot: {model: robot.urdf}\n" + TASK,
+        "robot.model",
+    ),
+    (
+        "unknown_extension",
+        {"robot.txt": BROKEN_SDF},
+        "robot: {model: robot.txt}\n" + TASK,
+        "robot.model",
+    ),
+    ("broken_tool", {"tool.sdf": BROKEN_SDF}, "tool: {model: tool.sdf}\n" + TASK, "tool.model"),
+    (
+        "broken_phantom",
+        {"p.sdf": NOT_A_MODEL},
+        "phantoms: {skin: {model: p.sdf}}\n" + TASK,
+        "phantoms.skin.model",
+    ),
+    (
+        "robot_without_base_frame",
+        {"blob.sdf": NO_FRAMES},
+        "robot: {model: blob.sdf}\n" + TASK,
+        "robot.base_frame: no frame 'base' in model 'blob'",
+    ),
+    (
+        "no_flange_frame",
+        {},
+        "robot: {flange_frame: wrist}\n" + TASK,
+        "robot.flange_frame: no frame 'wrist' in model 'steady_hand'",
+    ),
+    ("no_tool_body", {}, "tool: {body: handle}\n" + TASK, "tool.body: no frame 'handle'"),
+    (
+        "no_phantom_body",
+        {},
+        "phantoms: {skin: {model: package://vf_drake/phantoms/skin_block.sdf, body: lid}}\n"
+        + TASK,
+        "phantoms.skin.body: no frame 'lid'",
+    ),
+    (
+        "no_task_frame",
+        {},
+        "task_frames: [{name: tip, frame: needle_tip}]\n"
+        f"task: !FixtureListTask {{fixtures: [{FIXTURE}]}}\n",
+        "task_frames[0].frame: no frame 'needle_tip' in the scene; valid choices:",
+    ),
+    (
+        "no_joint",
+        {},
+        "robot: {initial_positions: {elbow: 0.1}}\n" + TASK,
+        "field 'robot.initial_positions.elbow': no such joint",
+    ),
+    (
+        "joint_past_limit",
+        {},
+        "robot: {initial_positions: {stage_x: 1.0e300}}\n" + TASK,
+        "field 'robot.initial_positions.stage_x': 1e+300 is outside the joint's limits",
+    ),
+    (
+        "negative_tolerance",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
+        "tolerance: -1}]}\n",
+        "field 'task.fixtures[0]': fixture 'p': tolerance must be ≥ 0; got -1.0",
+    ),
+    (
+        "unknown_fixture_type",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: Teleport, name: p, frame: tip}]}\n",
+        "field 'task.fixtures[0]': type must be 'StayOnPoint'",
+    ),
+]
+
+
+def _scene_files(tmp_path, models, scenario_text):
+    for name, text in models.items():
+        (tmp_path / name).write_text(text)
+    return _write(tmp_path, scenario_text)
+
+
+@pytest.mark.parametrize(
+    "models, text, expected",
+    [c[1:] for c in REFUSED_ON_BUILD],
+    ids=[c[0] for c in REFUSED_ON_BUILD],
+)
+def test_broken_models_and_missing_frames_are_refused_when_built(tmp_path, models, text, expected):
+    path = _scene_files(tmp_path, models, text)
+    with pytest.raises((ModelError, ScenarioError)) as info:
+        BuildSimulation(LoadScenario(path))
+    message = str(info.value)
+    assert "\n" not in message and expected in message, message
+    # The library names the file for every scene error (the CLI, below, for every error).
+    if isinstance(info.value, ModelError) or "initial_positions" in expected:
+        assert message.startswith(f"{path.resolve()}: "), message
+
+
+# ----------------------------------------------------------------------------------- the CLI
+
+CLI_CASES = [(c[0], {}, c[1], c[2]) for c in REFUSED_ON_LOAD] + REFUSED_ON_BUILD
+
+
+@pytest.mark.parametrize(
+    "models, text, expected", [c[1:] for c in CLI_CASES], ids=[c[0] for c in CLI_CASES]
+)
+def test_the_cli_prints_one_line_naming_the_file_and_exits_2(
+    tmp_path, capsys, models, text, expected
+):
+    path = _scene_files(tmp_path, models, text)
+    code = main(["simulate", str(path), "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 2
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith(f"vf-drake: error: {path}") or lines[0].startswith(
+        f"vf-drake: error: {path.resolve()}"
+    ), lines[0]
+    assert expected in lines[0]
+    assert captured.out == ""
+
+
+@pytest.mark.parametrize(
+    "text",
+    [_bomb("description"), "name: " + "[" * 5000 + "]" * 5000 + "\n", BROKEN_SDF],
+    ids=["laughs", "nested", "sdf_as_scenario"],
+)
+def test_a_real_process_prints_no_traceback(tmp_path, text):
+    path = _write(tmp_path, text)
+    run = subprocess.run(
+        [sys.executable, "-m", "vf_drake.cli", "simulate", str(path)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert run.returncode == 2, run.stderr
+    assert "Traceback" not in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert run.stderr.startswith(f"vf-drake: error: {path}: ")

@@ -1,0 +1,178 @@
+"""Nothing lost (issue 9): an interrupted run still leaves a readable log up to its last tick.
+
+A run is interrupted by Ctrl-C (KeyboardInterrupt) or an exception in the middle of a trial —
+raised by the controller's tick, or by a small LeafSystem in the diagram — through
+:func:`RunScenario`, through ``vf-drake simulate`` in-process, and with a real SIGINT sent to a
+real ``vf-drake`` process (exit status 130). Every time, ``--log`` loads with every tick
+simulated before the interruption, in order, and says it was interrupted.
+"""
+
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import LeafSystem
+
+import vf_drake.diagram as diagram_module
+import vf_drake.simulation as simulation_module
+from vf_drake.cli import DIAGRAMS_DIR, main
+from vf_drake.logs import ARRAYS, LoadLogs
+from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import RunScenario
+
+H = 1e-3  # virtual_rcm's control period (s)
+
+
+def _scenario(**overrides):
+    return LoadScenario(DIAGRAMS_DIR / "virtual_rcm.yaml", **overrides)
+
+
+def _interrupt_tick(monkeypatch, tick: int, error: BaseException, *, trial: int = 0):
+    """Makes the controller's ``tick``-th tick (0-based) of trial ``trial`` raise ``error``.
+
+    Returns the list of the number of ticks each trial completed.
+    """
+    build = simulation_module.BuildSimulation
+    completed = []
+
+    def build_simulation(*args, **kwargs):
+        sim = build(*args, **kwargs)
+        problem = sim.controller.problem
+        solve = problem.Solve
+        index = len(completed)
+        completed.append(0)
+
+        def interrupted_solve(*a, **kw):
+            if index == trial and completed[index] == tick:
+                raise error
+            completed[index] += 1
+            return solve(*a, **kw)
+
+        problem.Solve = interrupted_solve
+        return sim
+
+    monkeypatch.setattr(simulation_module, "BuildSimulation", build_simulation)
+    return completed
+
+
+def _assert_log_up_to(trial_log, ticks: int, interrupted: str | None):
+    """Every tick 0 … ticks − 1 is in the log (its status in the next row), in order."""
+    assert trial_log.ticks == ticks + 1  # rows at 0, h, …, ticks·h
+    np.testing.assert_allclose(trial_log.t, np.arange(ticks + 1) * H, atol=1e-12)
+    for name in ARRAYS:
+        assert len(getattr(trial_log, name)) == trial_log.ticks, name
+    assert np.all(np.isfinite(trial_log.q))
+    assert np.any(np.diff(trial_log.q, axis=0) != 0)  # the robot moved before it stopped
+    assert trial_log.meta.get("interrupted") == interrupted
+
+
+@pytest.mark.parametrize(
+    "error", [KeyboardInterrupt(), RuntimeError("a bridge failed")], ids=["ctrl_c", "exception"]
+)
+def test_an_interrupted_run_leaves_every_tick_in_its_log(tmp_path, monkeypatch, error):
+    log = tmp_path / "run.npz"
+    completed = _interrupt_tick(monkeypatch, 137, error)
+    with pytest.raises(type(error)):
+        RunScenario(_scenario(duration=1.0), log_path=str(log), progress=False)
+    assert completed == [137]
+    (trial,) = LoadLogs(log)
+    _assert_log_up_to(trial, 137, type(error).__name__)
+    assert trial.meta["scenario"] == "virtual_rcm" and trial.meta["fixtures"] == ["pivot", "cone"]
+    assert not list(tmp_path.glob("*.tmp"))  # written atomically, nothing half-written left
+
+
+def test_an_interrupted_second_trial_keeps_the_first_whole(tmp_path, monkeypatch):
+    log = tmp_path / "run.npz"
+    _interrupt_tick(monkeypatch, 60, KeyboardInterrupt(), trial=1)
+    with pytest.raises(KeyboardInterrupt):
+        RunScenario(_scenario(duration=0.1), trials=3, log_path=str(log), progress=False)
+    first, second = LoadLogs(log)
+    assert first.ticks == 101 and "interrupted" not in first.meta
+    _assert_log_up_to(second, 60, "KeyboardInterrupt")
+    assert [first.meta["seed"], second.meta["seed"]] == [0, 1]
+
+
+class Saboteur(LeafSystem):
+    """Raises ``error`` from a periodic publish at ``time`` (s): a system that fails."""
+
+    def __init__(self, time: float, error: BaseException):
+        super().__init__()
+        self._time, self._error = time, error
+        self.DeclarePeriodicPublishEvent(H, 0.0, self._Check)
+
+    def _Check(self, context):
+        if context.get_time() >= self._time - 1e-9:
+            raise self._error
+
+
+def test_a_failing_system_in_the_diagram_leaves_the_log_up_to_it(tmp_path, monkeypatch):
+    add_input = diagram_module.AddInputSource
+
+    def add_input_source(builder, *args, **kwargs):
+        builder.AddNamedSystem("saboteur", Saboteur(0.25, ValueError("a sensor driver died")))
+        return add_input(builder, *args, **kwargs)
+
+    monkeypatch.setattr(diagram_module, "AddInputSource", add_input_source)
+    log = tmp_path / "run.npz"
+    with pytest.raises(ValueError, match="a sensor driver died"):
+        RunScenario(_scenario(duration=1.0), log_path=str(log), progress=False)
+    (trial,) = LoadLogs(log)
+    # The saboteur raised at 0.25 s: the rows up to then (ticks 0 … 249) are all there.
+    assert trial.meta["interrupted"] == "ValueError"
+    assert trial.t[-1] == pytest.approx(0.25, abs=1.5 * H)
+    np.testing.assert_allclose(trial.t, np.arange(trial.ticks) * H, atol=1e-12)
+
+
+def test_the_cli_writes_the_log_and_exits_130_on_ctrl_c(tmp_path, monkeypatch, capsys):
+    log = tmp_path / "run.npz"
+    _interrupt_tick(monkeypatch, 80, KeyboardInterrupt())
+    code = main(["simulate", "virtual_rcm", "--duration", "1.0", "--log", str(log), "--quiet"])
+    assert code == 130
+    assert capsys.readouterr().err.strip() == "vf-drake: interrupted"
+    (trial,) = LoadLogs(log)
+    _assert_log_up_to(trial, 80, "KeyboardInterrupt")
+
+
+def test_a_real_sigint_leaves_a_readable_log(tmp_path):
+    """vf-drake paced at real time (--meshcat) gets SIGINT a second into the simulation."""
+    log = tmp_path / "run.npz"
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "vf_drake.cli",
+            "simulate",
+            "virtual_rcm",
+            "--meshcat",
+            "--duration",
+            "60",
+            "--log",
+            str(log),
+            "--quiet",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        # "Meshcat: <url>" is printed just before the run starts (after Drake's own INFO line).
+        lines = []
+        while not (lines and lines[-1].startswith("Meshcat: ")) and len(lines) < 5:
+            lines.append(process.stderr.readline())
+        assert lines[-1].startswith("Meshcat: http://localhost:"), lines
+        time.sleep(1.5)
+        process.send_signal(signal.SIGINT)
+        rest = process.communicate(timeout=60)[1]
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 130, rest
+    assert "Traceback" not in rest
+    assert rest.strip().splitlines()[-1] == "vf-drake: interrupted"
+    (trial,) = LoadLogs(log)
+    assert trial.meta["interrupted"] == "KeyboardInterrupt"
+    assert 100 < trial.ticks < 60_000
+    np.testing.assert_allclose(trial.t, np.arange(trial.ticks) * H, atol=1e-9)
+    assert np.all(np.isfinite(trial.q))
