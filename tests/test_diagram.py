@@ -1,10 +1,13 @@
 """MakeDiagram and RunScenario: every shipped scenario builds and runs in both plant modes."""
 
+import json
+
 import numpy as np
 import pytest
 
-from vf_drake.cli import DIAGRAMS_DIR
+from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.diagram import BuildSimulation, MakeDiagram
+from vf_drake.logs import LoadLogs
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
 
@@ -24,16 +27,17 @@ def test_diagram_has_named_systems_and_no_meshcat_by_default():
 
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_every_scenario_runs_briefly_in_both_plant_modes(name, mode):
-    scenario = _scenario(name, trials=1)
-    h = scenario.control_period
-    scenario.duration = max(0.05, 3 * h)  # at least a few ticks, whatever the period
-    scenario.plant.mode = mode
-    result = RunScenario(scenario, progress=False)
-    log = result.logs[0]
-    assert log.ticks == pytest.approx(round(scenario.duration / h) + 1, abs=1)
+def test_every_scenario_runs_from_the_cli_in_both_plant_modes(tmp_path, name, mode):
+    h = _scenario(name).control_period
+    duration = max(0.05, 3 * h)  # at least a few ticks, whatever the period
+    metrics, log_path = tmp_path / "m.json", tmp_path / "log.npz"
+    argv = ["simulate", name, "--plant", mode, "--duration", str(duration), "--trials", "1"]
+    assert main([*argv, "--metrics", str(metrics), "--log", str(log_path), "--quiet"]) == 0
+    (log,) = LoadLogs(log_path)
+    assert log.ticks == pytest.approx(round(duration / h) + 1, abs=1)
+    assert log.meta["plant_mode"] == mode
     assert np.all(np.isfinite(log.q))
-    m = result.metrics
+    m = json.loads(metrics.read_text())
     assert m["scenario"] == name and m["trials"] == 1 and m["ticks"] == log.ticks
     assert m["tick_time_us"]["median"] > 0
     assert m["errors"], "a run reports errors"

@@ -155,6 +155,9 @@ def test_a_real_sigint_leaves_a_readable_log(tmp_path):
         ],
         stderr=subprocess.PIPE,
         text=True,
+        # A pytest-xdist worker ignores SIGINT, and a child would inherit that: Python then
+        # installs no KeyboardInterrupt handler. A user's shell starts vf-drake with the default.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         # "Meshcat: <url>" is printed just before the run starts (after Drake's own INFO line).
