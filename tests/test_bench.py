@@ -12,9 +12,9 @@ import math
 
 import pytest
 
-from vf_drake.bench_peers import PEER_FACETS
-from vf_drake.bench_setup import BALL_TOLERANCE
-from vf_drake.bench_solve import CONSTRAINT_COUNTS, PAPER_MS, PAPER_SPHERES, SOLVERS
+from vf_drake.bench.peers import PEER_FACETS
+from vf_drake.bench.setup import BALL_TOLERANCE
+from vf_drake.bench.solve import CONSTRAINT_COUNTS, PAPER_MS, PAPER_SPHERES, SOLVERS
 from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.polyhedra import circumradius, sphere_facets, spread_sphere_facets
 
@@ -154,10 +154,10 @@ def test_prints_the_table_like_the_paper(bench):
 def test_peers_skip_mink_with_a_message_when_it_is_absent(monkeypatch):
     import sys
 
-    from vf_drake.bench_peers import MeasurePeers
-    from vf_drake.bench_setup import LoadBenchRobot
+    from vf_drake.bench.peers import MeasurePeers
+    from vf_drake.bench.setup import LoadBenchRobot
 
-    monkeypatch.setitem(sys.modules, "vf_drake.bench_mink", None)  # import raises ImportError
+    monkeypatch.setitem(sys.modules, "vf_drake.bench.mink", None)  # import raises ImportError
     lines = []
     out = MeasurePeers(
         LoadBenchRobot(), ticks=3, num_vertices=1, num_spread=0, warmup=1, progress=lines.append

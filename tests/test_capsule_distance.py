@@ -1,4 +1,4 @@
-"""Tests of the closed-form segment–polytope distances (vf_drake.capsule_distance).
+"""Tests of the closed-form segment–polytope distances (vf_drake.clearance.capsule_distance).
 
 The ground truth is SceneGraph's point query (exact for boxes and convex meshes, Drake's table:
 ≤ 6e-15 m) minimised along the segment — the distance to a convex shape is convex along a line.
@@ -17,7 +17,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from scipy.optimize import minimize_scalar
 
-from vf_drake.capsule_distance import (
+from vf_drake.clearance.capsule_distance import (
     ClosestSegmentSegment,
     Polytope,
     PolytopeBatch,

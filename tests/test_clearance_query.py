@@ -12,7 +12,7 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 
-from vf_drake.clearance_query import ClearanceQuery
+from vf_drake.clearance.query import ClearanceQuery
 from vf_drake.errors import FixtureError
 
 #: A box, a sphere, a capsule and a half-space around the shaft, each ~1 mm from it at q = 0.

@@ -6,7 +6,7 @@ from clearance_scene import MakeClearanceScene
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import DiagramBuilder
 
-from vf_drake.clearance_visualizer import AddClearanceVisualizer, ClearanceVisualizer
+from vf_drake.clearance.visualizer import AddClearanceVisualizer, ClearanceVisualizer
 from vf_drake.diagram import ControlModel
 from vf_drake.fixtures import FollowInput, KeepClear
 from vf_drake.kinematics import TaskFrame

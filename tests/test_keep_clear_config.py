@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from vf_drake.clearance.config import AddToPhases, BuildKeepClear, KeepClearConfig
 from vf_drake.diagram import BuildSimulation, MakeControlModel
 from vf_drake.errors import ScenarioError
 from vf_drake.fixtures import FollowInput, KeepClear
-from vf_drake.keep_clear_config import AddToPhases, BuildKeepClear, KeepClearConfig
 from vf_drake.problem import Phase
 from vf_drake.scenario import LoadScenarioText
 from vf_drake.simulation import RunScenario

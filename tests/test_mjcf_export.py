@@ -14,10 +14,10 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
+from vf_drake.bench.mjcf_export import ExportMjcf
 from vf_drake.cli import DIAGRAMS_DIR
 from vf_drake.diagram import MakeControlModel
 from vf_drake.errors import ModelError
-from vf_drake.mjcf_export import ExportMjcf
 from vf_drake.scenario import LoadScenario
 
 mujoco = pytest.importorskip("mujoco")

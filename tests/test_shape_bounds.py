@@ -1,4 +1,4 @@
-"""Tests of the conservative shape bounds (vf_drake.shape_bounds) used by the broadphase."""
+"""The conservative shape bounds of the broadphase (vf_drake.clearance.shape_bounds)."""
 
 import math
 
@@ -18,14 +18,14 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform
 
-from vf_drake.errors import FixtureError
-from vf_drake.model_paths import MODELS_DIR
-from vf_drake.shape_bounds import (
+from vf_drake.clearance.shape_bounds import (
     BoundingCapsule,
     BoundingSphere,
     HalfSpaces,
     SegmentPointDistances,
 )
+from vf_drake.errors import FixtureError
+from vf_drake.model_paths import MODELS_DIR
 
 SHAPES = {
     "box": Box(0.02, 0.01, 0.04),

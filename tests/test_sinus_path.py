@@ -8,7 +8,12 @@ import pytest
 from pydrake.geometry import Convex, Role
 from pydrake.multibody.plant import MultibodyPlant
 
-from vf_drake.capsule_distance import Polytope, PolytopeBatch, SegmentPolytopes, TransformPolytope
+from vf_drake.clearance.capsule_distance import (
+    Polytope,
+    PolytopeBatch,
+    SegmentPolytopes,
+    TransformPolytope,
+)
 from vf_drake.cli import ScenarioPath
 from vf_drake.diagram import MakeControlModel
 from vf_drake.errors import ScenarioError

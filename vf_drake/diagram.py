@@ -30,11 +30,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
-from vf_drake.keep_clear_config import AddToPhases, BuildKeepClear
 from vf_drake.kinematics import TaskFrame, joint_names
 from vf_drake.robot_systems import AddEncoderNoise, KinematicRobot, ServoFeedforward
 from vf_drake.scene import AddScene, InitialPositions
@@ -207,7 +207,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
 
     visualizer = None
     if meshcat is not None:
-        from vf_drake.clearance_visualizer import AddClearanceVisualizer
+        from vf_drake.clearance.visualizer import AddClearanceVisualizer
         from vf_drake.visualization import FixtureVisualizer
 
         visualizer = MeshcatVisualizer.AddToBuilder(

@@ -20,9 +20,9 @@ from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 
 from vf_drake.checks import non_negative, positive, vector
+from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
-from vf_drake.keep_clear_config import KeepClearConfig
 from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
@@ -151,7 +151,7 @@ class Scenario:
         robot, tool, phantoms, task_frames: The scene.
         task: The fixtures (``!FixtureListTask``) or an application task.
         keep_clear: Robot geometry kept clear of the environment in every phase of the task
-            (:mod:`vf_drake.keep_clear_config`), e.g. the tool ≥ 2 mm from a table.
+            (:mod:`vf_drake.clearance.config`), e.g. the tool ≥ 2 mm from a table.
         surgeon: The simulated surgeon's intent, tremor, drift and aim error.
         input: How the surgeon's motion reaches the controller: force sensor, joystick,
             master robot or script.

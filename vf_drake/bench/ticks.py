@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vf_drake.bench_setup import PERIOD, TimingStats
+from vf_drake.bench.setup import PERIOD, TimingStats
 from vf_drake.errors import VfDrakeError
 
 

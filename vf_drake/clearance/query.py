@@ -6,14 +6,15 @@ witness points and normal. Shapes, sizes and poses come from SceneGraph (its ins
 ``GetPoseInWorld``); the work is split in two phases:
 
 * **broadphase** — ``"bounds"`` (default): each robot geometry's bounding capsule against each
-  forbidden geometry's face half-spaces and bounding sphere (:mod:`vf_drake.shape_bounds`), in
-  numpy; or ``"scene_graph"``: SceneGraph's own ``ComputeSignedDistancePairwiseClosestPoints``
-  over the whole scene (its AABB tree; much slower for many adjacent pieces on welded bodies,
-  which it visits pair by pair although they are filtered; and it throws for a scene with a
-  half-space, which Drake measures only against spheres).
+  forbidden geometry's face half-spaces and bounding sphere
+  (:mod:`vf_drake.clearance.shape_bounds`), in numpy; or ``"scene_graph"``: SceneGraph's own
+  ``ComputeSignedDistancePairwiseClosestPoints`` over the whole scene (its AABB tree; much
+  slower for many adjacent pieces on welded bodies, which it visits pair by pair although they
+  are filtered; and it throws for a scene with a half-space, which Drake measures only against
+  spheres).
 * **narrowphase** — ``"exact"`` (default): for a robot capsule or sphere against a box, convex
   mesh, sphere, capsule or half-space, the closed-form distance of
-  :mod:`vf_drake.capsule_distance` (FCL's GJK, behind SceneGraph's capsule queries,
+  :mod:`vf_drake.clearance.capsule_distance` (FCL's GJK, behind SceneGraph's capsule queries,
   over-estimates these distances by tenths of a millimetre when a shaft lies along a wall);
   every other pair, a segment that enters a polytope (penetration deeper than the capsule's
   radius), and forbidden geometry on a moving body go to SceneGraph's
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, HalfSpace, Mesh, Sphere
 
-from vf_drake.capsule_distance import (
+from vf_drake.clearance.capsule_distance import (
     ClosestSegmentSegment,
     Polytope,
     PolytopeBatch,
@@ -40,12 +41,12 @@ from vf_drake.capsule_distance import (
     SegmentPolytopes,
     TransformPolytope,
 )
-from vf_drake.errors import FixtureError, format_choices
-from vf_drake.shape_bounds import (
+from vf_drake.clearance.shape_bounds import (
     BoundingCapsule,
     BoundingSphere,
     HalfSpaces,
 )
+from vf_drake.errors import FixtureError, format_choices
 
 BROADPHASES = ("bounds", "scene_graph")
 NARROWPHASES = ("exact", "scene_graph")

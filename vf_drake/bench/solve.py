@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from vf_drake.bench_setup import PERIOD, BallFixtures, BenchRobot, TimingStats
+from vf_drake.bench.setup import PERIOD, BallFixtures, BenchRobot, TimingStats
 from vf_drake.polyhedra import circumradius, facets_for, spread_sphere_facets
 from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.safety import Status

@@ -16,7 +16,7 @@ import numpy as np
 from mink.exceptions import NoSolutionFound
 from mink.lie import SE3, SO3
 
-from vf_drake.mjcf_export import ExportMjcf
+from vf_drake.bench.mjcf_export import ExportMjcf
 
 #: The QP solver mink uses (through qpsolvers).
 MINK_SOLVER = "daqp"
@@ -56,7 +56,7 @@ class MinkStep:
     """One mink tick from Drake positions q: update, frame target, ``solve_ik``; returns Δq.
 
     Args:
-        robot: The benchmark robot (:class:`~vf_drake.bench_setup.BenchRobot`).
+        robot: The benchmark robot (:class:`~vf_drake.bench.setup.BenchRobot`).
         facets: The ball's facet normals, shape (k, 3).
         tolerance: ε (m).
         period: h (s).

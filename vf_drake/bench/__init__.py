@@ -2,12 +2,12 @@
 
 Three parts (see each module):
 
-(a) :mod:`vf_drake.bench_solve` — the paper's timing table (8, 16, 32 constraints with 7
+(a) :mod:`vf_drake.bench.solve` — the paper's timing table (8, 16, 32 constraints with 7
     decision variables: 4.1, 7.2, 14.3 ms on a Pentium IV), extended to 64, 128, 256, polyhedral
     and exact, for each Drake solver that applies;
-(b) :mod:`vf_drake.bench_ticks` — the full controller tick in every scenario of ``diagrams/``
+(b) :mod:`vf_drake.bench.ticks` — the full controller tick in every scenario of ``diagrams/``
     and the simulation's real-time factor at 1 kHz;
-(c) :mod:`vf_drake.bench_peers` — vf_drake, Drake's ``DoDifferentialInverseKinematics`` and
+(c) :mod:`vf_drake.bench.peers` — vf_drake, Drake's ``DoDifferentialInverseKinematics`` and
     mink's ``solve_ik`` on the equivalent problem: time, ours/peer ratio, constraint violation.
 
 Every figure is a median (and p99) over many repetitions after a warm-up; ``--quick`` takes few
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-from vf_drake.bench_setup import LoadBenchRobot
+from vf_drake.bench.setup import LoadBenchRobot
 
 #: The BLAS/OpenMP thread settings recorded with the results.
 THREAD_VARIABLES = (
@@ -82,10 +82,10 @@ def RunBench(json_path=None, quick: bool = False, *, scenarios=None) -> int:
         quick: Few repetitions and short runs (~a minute), for the tests.
         scenarios: Scenario files for part (b); every ``diagrams/*.yaml`` by default.
     """
-    from vf_drake.bench_peers import MeasurePeers
-    from vf_drake.bench_report import FormatReport, Targets
-    from vf_drake.bench_solve import MeasureSolveTable
-    from vf_drake.bench_ticks import MeasureScenarioTicks, ScenarioPaths
+    from vf_drake.bench.peers import MeasurePeers
+    from vf_drake.bench.report import FormatReport, Targets
+    from vf_drake.bench.solve import MeasureSolveTable
+    from vf_drake.bench.ticks import MeasureScenarioTicks, ScenarioPaths
     from vf_drake.cli import DIAGRAMS_DIR
 
     settings = QUICK if quick else FULL

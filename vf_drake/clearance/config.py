@@ -17,7 +17,7 @@ fixtures and its error is logged and scored like theirs (``fixture.<name>``, mm)
 from dataclasses import dataclass, field
 
 from vf_drake.checks import non_negative, positive
-from vf_drake.clearance_query import BROADPHASES, NARROWPHASES
+from vf_drake.clearance.query import BROADPHASES, NARROWPHASES
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures.base import RECOVERIES
 from vf_drake.fixtures.keep_clear import KeepClear
@@ -42,7 +42,7 @@ class KeepClearConfig:
         weight: The objective weight of pushing a pair inside d_min back out (1e3: more than
             any user input, which is weighted 1).
         correction_speed: How fast a pair inside d_min is pushed out (m/s); empty = default.
-        broadphase: ``bounds`` or ``scene_graph`` (see :mod:`vf_drake.clearance_query`).
+        broadphase: ``bounds`` or ``scene_graph`` (see :mod:`vf_drake.clearance.query`).
         narrowphase: ``exact`` or ``scene_graph``.
     """
 

@@ -14,7 +14,7 @@ solve, checks) and the largest distance beyond ε the tip reaches.
   velocity with the plant's position and velocity limits — it has no fixture, so the tip
   leaves the ball freely.
 * ``mink``: ``solve_ik`` with a FrameTask, the same 32-facet polyhedral ball as a Limit, and
-  joint position and velocity limits (:mod:`vf_drake.bench_mink`), on an MJCF export of the
+  joint position and velocity limits (:mod:`vf_drake.bench.mink`), on an MJCF export of the
   same plant. Skipped with a message when mink is not installed (extra ``bench``).
 
 Directions: the polyhedron's farthest vertices (where tangent facets let a frame furthest out)
@@ -31,7 +31,7 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 
-from vf_drake.bench_setup import PERIOD, BallFixtures, BenchRobot, TimingStats
+from vf_drake.bench.setup import PERIOD, BallFixtures, BenchRobot, TimingStats
 from vf_drake.errors import VfDrakeError
 from vf_drake.polyhedra import spread_sphere_facets
 from vf_drake.problem import VirtualFixtureProblem
@@ -93,7 +93,7 @@ def MeasurePeers(
     }
     skipped = {}
     try:
-        from vf_drake.bench_mink import MinkStep
+        from vf_drake.bench.mink import MinkStep
     except ImportError as e:
         skipped["mink"] = f"mink is not installed ({e}); install the extra: pip install '.[bench]'"
         progress(f"  peers: skipping mink: {skipped['mink']}")
