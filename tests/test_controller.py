@@ -83,6 +83,7 @@ def test_one_tick_commands_q_plus_dq_within_the_bound(arm, line, tip_kinematics)
     assert status[0] == Status.OK and status[2] > 0 and status[3] > 0
     report = c.GetOutputPort("status_report").Eval(context)
     assert isinstance(report, TickReport) and report.status == Status.OK
+    assert status[4] == float(report.solver_called)
     assert c.GetOutputPort("fixture_errors").Eval(context)[0] == pytest.approx(0.0, abs=1e-12)
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from vf_drake.cli import DIAGRAMS_DIR, main
+from vf_drake.controller import STATUS_FIELDS
 from vf_drake.diagram import BuildSimulation, MakeDiagram
 from vf_drake.logs import LoadLogs
 from vf_drake.scenario import LoadScenario
@@ -108,7 +109,7 @@ def test_simulation_handles_expose_the_parts():
     assert sim.controller.fixture_names() == ["pivot", "cone"]
     assert sim.sim_plant is None and sim.visualizer is None
     assert set(sim.log_layout) >= {"state", "status", "fixture_errors", "user_input", "tremor"}
-    assert sim.log_layout["status"].stop - sim.log_layout["status"].start == 4
+    assert sim.log_layout["status"].stop - sim.log_layout["status"].start == len(STATUS_FIELDS)
 
 
 def test_the_active_phase_is_named_in_meshcat():

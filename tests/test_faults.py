@@ -345,6 +345,8 @@ def test_a_failing_solver_holds_on_its_ticks_and_the_robot_recovers(tmp_path, mo
 
     def install(simulation):
         for program in simulation.controller.problem.programs:
+            # Every tick goes to the solver (no unconstrained first try), which fails on some.
+            program.unconstrained_first = False
             program._solver = FlakySolver(program._solver, failures)
             stubs.append(program._solver)
 

@@ -39,7 +39,10 @@ def test_every_binding_names_its_fixture(arm, tip, tip_kinematics):
 
 def test_program_is_built_once_and_only_updated(arm, tip, tip_kinematics):
     turn = FollowInput("turn", tip, components="rotation")
-    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics), turn])
+    # Every tick writes the program (the unconstrained first try would skip it).
+    problem = VirtualFixtureProblem(
+        arm, [_point(tip, tip_kinematics), turn], unconstrained_first=False
+    )
     program = problem.programs[0]
     cone = program.prog.lorentz_cone_constraints()[0].evaluator()
     counts = (program.prog.num_vars(), len(program.prog.GetAllConstraints()))

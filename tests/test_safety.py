@@ -141,6 +141,7 @@ def test_solver_failure_holds(arm, tip, tip_kinematics):
         [line, FollowInput("push", tip)],
         solver="osqp",
         solver_options={"max_iter": 1, "polishing": 0},
+        unconstrained_first=False,
     )
     result = problem.Solve(Q0, np.r_[0, 0, 0, 0.01, 0.01, 0], H)
     _assert_holds(result, Status.SOLVER_FAILED)

@@ -12,7 +12,10 @@ from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.safety import Status, TickReport
 
 #: Entries of the ``status`` output port, in order.
-STATUS_FIELDS = ("code", "residual", "tick_time_us", "solve_time_us")
+STATUS_FIELDS = ("code", "residual", "tick_time_us", "solve_time_us", "solver_called")
+_NUM_STATUS = len(STATUS_FIELDS)
+#: Where the status state keeps the hold latch and the time of the last tick.
+_LATCH, _LAST_TICK = _NUM_STATUS, _NUM_STATUS + 1
 
 
 class VirtualFixtureController(LeafSystem):
@@ -54,8 +57,11 @@ class VirtualFixtureController(LeafSystem):
             the step interpolated across the period, q_d(t) = q + s Δq with s = (t − t_k)/h,
             and v_d = Δq/h — what a robot servo does with an incremental command. At the end of
             the period it reaches q + Δq; held, it is the latched position with v_d = 0.
-        status: [code, residual, tick_time_us, solve_time_us], size 4; ``code`` is a
-            :class:`~vf_drake.safety.Status`.
+        status: [code, residual, tick_time_us, solve_time_us, solver_called], size 5;
+            ``code`` is a :class:`~vf_drake.safety.Status`; ``tick_time_us`` is the controller's
+            own work, from its inputs read to its state written (the upstream systems that the
+            input ports evaluate on demand are not counted); ``solver_called`` is 1 when the
+            Drake solver ran, 0 when the objective's own minimiser satisfied every bound.
         fixture_errors: Each fixture's signed error (m or rad), size F, in
             ``problem.fixtures`` order; NaN for fixtures of inactive phases.
         goal_errors: The active phase's goal errors (m or rad), size G (padded with 0).
@@ -115,7 +121,7 @@ class VirtualFixtureController(LeafSystem):
         # command: [q_start; Δq] — the step of this period starts at q_start.
         self._command_state = self.DeclareDiscreteState(2 * n)
         # status: STATUS_FIELDS, then the hold latch and the time of the last tick (−1: none).
-        self._status_state = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
+        self._status_state = self.DeclareDiscreteState(np.array([0.0] * _NUM_STATUS + [0.0, -1.0]))
         self._errors_state = self.DeclareDiscreteState(max(num_fixtures, 1))
         self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
         # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
@@ -162,7 +168,6 @@ class VirtualFixtureController(LeafSystem):
         )
 
     def _Tick(self, context, state):
-        start = time.perf_counter()
         n = self._n
         q = self._state_port.Eval(context)[:n]
         user = self._user_port.Eval(context)
@@ -172,15 +177,18 @@ class VirtualFixtureController(LeafSystem):
         if self._phase_port.HasValue(context):
             value = self._phase_port.Eval(context)[0]
             phase = round(value) if np.isfinite(value) else -1
+        # The tick's own time starts here: evaluating the ports ran the upstream input systems.
+        start = time.perf_counter()
         discrete = state.get_mutable_discrete_state()
         command = discrete.get_mutable_vector(self._command_state).get_mutable_value()
         status = discrete.get_mutable_vector(self._status_state).get_mutable_value()
         now = context.get_time()
-        gap = now - status[5]
+        gap = now - status[_LAST_TICK]
         late = (
-            status[5] >= 0.0 and gap > self.problem.safety.late_tick_factor * self.control_period
+            status[_LAST_TICK] >= 0.0
+            and gap > self.problem.safety.late_tick_factor * self.control_period
         )
-        status[5] = now
+        status[_LAST_TICK] = now
         jump = self._Jump(q, now, discrete.get_mutable_vector(self._reading_state))
         result = self.problem.Solve(
             q,
@@ -205,15 +213,15 @@ class VirtualFixtureController(LeafSystem):
         if report.moves:
             command[:n] = q
             command[n:] = report.dq
-            status[4] = 0.0
+            status[_LATCH] = 0.0
         else:
-            if status[4] == 0.0:
+            if status[_LATCH] == 0.0:
                 # Latch the hold where the robot is (or, if q is unreadable or a spike, where it
                 # was sent).
                 readable = jump is None and np.all(np.isfinite(q))
                 command[:n] = q if readable else command[:n] + command[n:]
             command[n:] = 0.0
-            status[4] = 1.0
+            status[_LATCH] = 1.0
         discrete.get_mutable_vector(self._errors_state).SetFromVector(
             result.fixture_errors if result.fixture_errors.size else np.zeros(1)
         )
@@ -224,6 +232,7 @@ class VirtualFixtureController(LeafSystem):
         status[0] = float(report.status)
         status[1] = report.residual
         status[3] = report.solve_time_us
+        status[4] = float(report.solver_called)
         status[2] = (time.perf_counter() - start) * 1e6
 
     def _Jump(self, q, now, reading) -> TickReport | None:
@@ -279,7 +288,7 @@ class VirtualFixtureController(LeafSystem):
         # q_d(t) = q_start + s Δq, s = (t + lead − t_k)/h in [0, 1], v_d = Δq/h until it ends.
         n = self._n
         command = context.get_discrete_state(self._command_state).value()
-        last = context.get_discrete_state(self._status_state).GetAtIndex(5)
+        last = context.get_discrete_state(self._status_state).GetAtIndex(_LAST_TICK)
         elapsed = context.get_time() + self.setpoint_lead - last if last >= 0.0 else 0.0
         # Exactly 1 at the period's end (float time would give 0.9999…: the target, not near it).
         s = (
@@ -295,7 +304,7 @@ class VirtualFixtureController(LeafSystem):
             value[n:] = 0.0
 
     def _CalcStatus(self, context, output: BasicVector):
-        output.SetFromVector(context.get_discrete_state(self._status_state).value()[:4])
+        output.SetFromVector(context.get_discrete_state(self._status_state).value()[:_NUM_STATUS])
 
     def _CalcErrors(self, context, output: BasicVector):
         size = output.size()

@@ -42,6 +42,7 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
         per_trial.append(series)
     status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)
     tick_us = np.concatenate([log.status[:, 2] for log in logs])
+    solver_called = np.concatenate([log.status[:, 4][log.status[:, 2] > 0] for log in logs])
     tick_us = tick_us[tick_us > 0]
     counts = {}
     for code in np.unique(status):
@@ -56,6 +57,9 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
             "p99": _float(np.percentile(tick_us, 99)) if tick_us.size else None,
         },
         "status_counts": counts,
+        # Ticks on which a bound was active, so the Drake solver ran (else the objective's own
+        # minimiser satisfied every bound; vf_drake.program).
+        "solver_call_share": _float(np.mean(solver_called)) if solver_called.size else None,
         "errors": {},
         "values": {},
     }

@@ -108,7 +108,8 @@ class VirtualFixtureProblem:
         joint_limits: Defaults to the plant's position and velocity limits.
         command_frame: The task frame whose spatial velocity the user's input commands;
             defaults to the first fixture's frame.
-        solver, solver_options, safety: See :class:`~vf_drake.program.FixtureProgram`.
+        solver, solver_options, safety, unconstrained_first: See
+            :class:`~vf_drake.program.FixtureProgram`.
         diagram: A built Diagram holding ``plant`` and the SceneGraph it is registered with
             (as :func:`pydrake.multibody.plant.AddMultibodyPlantSceneGraph` makes). Needed by
             fixtures that query geometry (``uses_geometry``); the problem owns a context of it.
@@ -125,6 +126,7 @@ class VirtualFixtureProblem:
         solver: str = "clarabel",
         solver_options: dict | None = None,
         safety: SafetyLimits | None = None,
+        unconstrained_first: bool = True,
         diagram=None,
     ):
         if (fixtures is None) == (phases is None):
@@ -163,6 +165,7 @@ class VirtualFixtureProblem:
                 solver=solver,
                 solver_options=solver_options,
                 safety=self.safety,
+                unconstrained_first=unconstrained_first,
             )
             for p in self.phases
         ]

@@ -12,6 +12,15 @@ The program is built once for a set of fixtures; each tick only changes coeffici
 expressions costs milliseconds. Every binding's description names its fixture. After the solve
 the step is checked against every bound and the objective before it is allowed to move the
 robot (:mod:`vf_drake.safety`).
+
+Each tick first tries the minimiser of the objective alone, Δq* = −Q⁻¹b (one 7×7 LAPACK
+solve): when Δq* satisfies every bound and the joint box strictly, it is the optimum of the
+whole program (the KKT conditions hold with zero multipliers), and the solver is not called —
+the first step of an active-set method. The fixtures' nominal motion drives their errors back
+to zero, so in normal operation no bound is active and this is the common tick; the solver runs
+whenever a bound binds (the surgeon pushes against a fixture, a target jumps). While bounds
+keep binding, the try is skipped for 1, 2, 4, … up to :data:`MAX_UNCONSTRAINED_BACKOFF` ticks
+after each miss, so a run of constrained ticks does not pay for it each time.
 """
 
 import math
@@ -64,6 +73,14 @@ DEFAULT_SOLVER_OPTIONS = {
     "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": 1, "max_iter": 20000},
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
 }
+
+#: The unconstrained step is tried only when the regularisation keeps Q's condition number
+#: below ~1/this (min eigenvalue bound over the largest diagonal entry); below it LAPACK's step
+#: could be wrong along the fixtures' null space, and the solver decides.
+MIN_CONDITIONING = 1e-12
+
+#: The most ticks the unconstrained try is skipped after it missed (see the module docstring).
+MAX_UNCONSTRAINED_BACKOFF = 16
 
 #: Fraction of ``bound_tolerance`` accepted while an approach bound equals the current error.
 RATCHET_FRACTION = 0.01
@@ -142,6 +159,8 @@ class FixtureProgram:
         solver_options: Extra options for the solver, merged over
             :data:`DEFAULT_SOLVER_OPTIONS`.
         safety: Thresholds of the checks made after the solve.
+        unconstrained_first: Try the objective's own minimiser before the solver (see the
+            module docstring); False calls the solver on every tick (e.g. to time it).
     """
 
     def __init__(
@@ -152,6 +171,7 @@ class FixtureProgram:
         solver: str = "clarabel",
         solver_options: dict | None = None,
         safety: SafetyLimits | None = None,
+        unconstrained_first: bool = True,
     ):
         names = [f.name for f in fixtures]
         duplicates = sorted({x for x in names if names.count(x) > 1})
@@ -169,6 +189,10 @@ class FixtureProgram:
             "objective: " + ", ".join(names) + ", joint_regularization ‖W_q Δq‖²"
         )
         self._regularization = 2.0 * np.diag(joint_limits.regularization**2)
+        self._min_regularization = 2.0 * float(np.min(joint_limits.regularization**2))
+        self.unconstrained_first = bool(unconstrained_first)
+        self._skip_unconstrained = 0  # ticks left before the next try
+        self._unconstrained_backoff = 0  # the skip after the next miss
         self._slots = [_Slot(f, self.prog, self.dq, n) for f in self.fixtures]
         offset = 0
         for slot in self._slots:
@@ -249,25 +273,45 @@ class FixtureProgram:
         unit = SPEED_SCALE * period
         inv_unit = 1.0 / unit
         t_scaled = t * inv_unit
-        self._objective.evaluator().UpdateCoefficients(
-            2.0 * (M.T @ M) + self._regularization,
-            -2.0 * (t_scaled @ M),
-            float(t_scaled @ t_scaled),
-            True,
-        )
+        # The objective in the program's units: ½xᵀQx + bᵀx + c over x = Δq/unit.
+        Q = 2.0 * (M.T @ M) + self._regularization
+        minus_b = 2.0 * (t_scaled @ M)
         radii = [
-            self._update_bound(slot, r, tolerance_scale, inv_unit)
-            for slot, r in zip(self._slots, rows)
+            self._bound_radius(slot, r, tolerance_scale) for slot, r in zip(self._slots, rows)
         ]
         lo, hi = self.joint_limits.step_bounds(q, period)
         self._lo, self._hi = lo, hi
-        self._box.evaluator().set_bounds(lo * inv_unit, hi * inv_unit)
+        check = (rows, radii, tolerance_scale, unit, M, t, C, d)
 
         start = time.perf_counter()
+        if self._try_unconstrained(Q):
+            try:
+                dq = np.linalg.solve(Q, minus_b) * unit
+            except np.linalg.LinAlgError:  # exactly singular: the solver decides
+                dq = None
+            report = None
+            if dq is not None:
+                report = self._check(dq, (time.perf_counter() - start) * 1e6, *check, strict=True)
+            if report is not None:
+                self._unconstrained_backoff = 0
+                return report
+            self._skip_unconstrained = self._unconstrained_backoff
+            self._unconstrained_backoff = min(
+                2 * self._unconstrained_backoff or 1, MAX_UNCONSTRAINED_BACKOFF
+            )
+
+        self._objective.evaluator().UpdateCoefficients(
+            Q, -minus_b, float(t_scaled @ t_scaled), True
+        )
+        for slot, r, (bound, _) in zip(self._slots, rows, radii):
+            self._write_bound(slot, r, bound, inv_unit)
+        self._box.evaluator().set_bounds(lo * inv_unit, hi * inv_unit)
         try:
             self._solver.Solve(self.prog, None, self._options, self._result)
         except RuntimeError as e:  # a solver that throws must not take the robot with it
-            return TickReport(Status.SOLVER_FAILED, (), f"solver error: {e}", zero)
+            return TickReport(
+                Status.SOLVER_FAILED, (), f"solver error: {e}", zero, solver_called=True
+            )
         solve_us = (time.perf_counter() - start) * 1e6
         outcome = self._result.get_solution_result()
         if outcome != SolutionResult.kSolutionFound:
@@ -279,6 +323,7 @@ class FixtureProgram:
                     f"no step satisfies every bound; {list(culprits)} cannot be met from here",
                     zero,
                     solve_time_us=solve_us,
+                    solver_called=True,
                 )
             return TickReport(
                 Status.SOLVER_FAILED,
@@ -286,23 +331,34 @@ class FixtureProgram:
                 f"{self.solver_name} returned {outcome.name}",
                 zero,
                 solve_time_us=solve_us,
+                solver_called=True,
             )
         dq = self._result.get_x_val() * unit
-        return self._check(rows, dq, radii, solve_us, tolerance_scale, unit, M, t, C, d)
+        return self._check(dq, solve_us, *check, strict=False)
 
-    def _update_bound(self, slot, r, scale, inv_unit):
-        """Writes one slot's bound; returns (bound in SI, the violation the check accepts).
+    def _try_unconstrained(self, Q) -> bool:
+        """Whether to try the objective's own minimiser this tick (backoff and conditioning)."""
+        if not self.unconstrained_first:
+            return False
+        if self._skip_unconstrained > 0:
+            self._skip_unconstrained -= 1
+            return False
+        return self._min_regularization > MIN_CONDITIONING * float(Q.diagonal().max())
 
-        Outside its tolerance an ``"approach"`` fixture's bound is its current error; there the
-        check accepts only 1 % of ``bound_tolerance``, so solver slack cannot ratchet the error
-        up tick after tick.
+    def _bound_radius(self, slot, r, scale):
+        """One slot's bound this tick, in SI, and the violation the check accepts.
+
+        Returns ``(bound, tolerance)``: ``bound`` is ``(lo, hi)`` for an interval, the radius
+        for a norm bound, None for a fixture without one. Outside its tolerance an
+        ``"approach"`` fixture's bound is its current error; there the check accepts only 1 %
+        of ``bound_tolerance``, so solver slack cannot ratchet the error up tick after tick.
         """
         tol = self.safety.bound_tolerance
         kind = slot.kind
         if kind == "none":
             return None, tol
         fixture = slot.fixture
-        C, d = r.bound_matrix, r.bound_offset
+        d = r.bound_offset
         approach = fixture.recovery == "approach"
         if kind == "interval":
             if fixture.bound_kind == "interval":
@@ -315,39 +371,47 @@ class FixtureProgram:
             if slot.dim == 1:  # the common case, in Python floats: no small-array overhead
                 d0 = float(d[0])
                 if approach and not lo <= d0 <= hi:
-                    lo, hi = min(lo, d0), max(hi, d0)
-                    tol = RATCHET_FRACTION * tol
-                slot.lb[0] = (lo - d0) * inv_unit
-                slot.ub[0] = (hi - d0) * inv_unit
-                slot.evaluator.UpdateCoefficients(C, slot.lb, slot.ub)
+                    return (min(lo, d0), max(hi, d0)), RATCHET_FRACTION * tol
                 return (lo, hi), tol
             lo = np.full(slot.dim, lo)
             hi = np.full(slot.dim, hi)
             if approach and (np.any(d < lo) or np.any(d > hi)):
-                lo = np.minimum(lo, d)
-                hi = np.maximum(hi, d)
-                tol = RATCHET_FRACTION * tol
-            slot.evaluator.UpdateCoefficients(C, (lo - d) * inv_unit, (hi - d) * inv_unit)
+                return (np.minimum(lo, d), np.maximum(hi, d)), RATCHET_FRACTION * tol
             return (lo, hi), tol
         radius = fixture.tolerance * scale
         if kind == "cone":
             current = math.sqrt(float(d @ d))
         else:
-            Fd = slot.facets @ d
-            current = float(Fd.max())
+            current = float((slot.facets @ d).max())
         if approach and current > radius:
-            radius = current
-            tol = RATCHET_FRACTION * tol
-        if kind == "cone":
+            return current, RATCHET_FRACTION * tol
+        return radius, tol
+
+    @staticmethod
+    def _write_bound(slot, r, bound, inv_unit) -> None:
+        """Writes one slot's bound (from :meth:`_bound_radius`) into the program."""
+        kind = slot.kind
+        if kind == "none":
+            return
+        C, d = r.bound_matrix, r.bound_offset
+        if kind == "interval":
+            lo, hi = bound
+            if slot.dim == 1:
+                d0 = float(d[0])
+                slot.lb[0] = (lo - d0) * inv_unit
+                slot.ub[0] = (hi - d0) * inv_unit
+                slot.evaluator.UpdateCoefficients(C, slot.lb, slot.ub)
+            else:
+                slot.evaluator.UpdateCoefficients(C, (lo - d) * inv_unit, (hi - d) * inv_unit)
+        elif kind == "cone":
             slot.A[1:] = C
-            slot.b[0] = radius * inv_unit
+            slot.b[0] = bound * inv_unit
             slot.b[1:] = d * inv_unit
             slot.evaluator.UpdateCoefficients(slot.A, slot.b)
         else:
             slot.evaluator.UpdateCoefficients(
-                slot.facets @ C, slot.neg_inf, (radius - Fd) * inv_unit
+                slot.facets @ C, slot.neg_inf, (bound - slot.facets @ d) * inv_unit
             )
-        return radius, tol
 
     def _near_singular(self, rows) -> tuple:
         limit = self.safety.min_singular_value
@@ -388,30 +452,44 @@ class FixtureProgram:
             culprits = [s.fixture.name for s in self._bounded]
         return tuple(culprits)
 
-    def _check(self, rows, dq, radii, solve_us, scale, unit, M, t, C, d) -> TickReport:
-        """Checks the step against every bound and the objective (C, d: the stacked bounds)."""
+    def _check(
+        self, dq, solve_us, rows, radii, scale, unit, M, t, C, d, *, strict: bool
+    ) -> TickReport | None:
+        """Checks a step against every bound and the objective (C, d: the stacked bounds).
+
+        ``strict`` is for the unconstrained step: it must lie inside every bound and the box
+        with no tolerance (then it is the program's optimum), and None means "call the solver".
+        Otherwise the solver's step may miss by the tolerances, and a miss beyond them holds.
+        """
         n = self.num_joints
         zero = np.zeros(n)
         tol = self.safety.bound_tolerance
         # NaN fails the comparison, so a non-finite step is caught here too.
-        if not float(np.maximum(self._lo - dq, dq - self._hi).max()) <= tol:
+        if not float(np.maximum(self._lo - dq, dq - self._hi).max()) <= (0.0 if strict else tol):
+            if strict:
+                return None
             return TickReport(
                 Status.SOLUTION_TOO_LARGE,
                 ("joint_limits",),
                 "the solver's step is not finite or leaves the joint position/rate box",
                 zero,
                 solve_time_us=solve_us,
+                solver_called=True,
             )
-        # Within tolerance of the box, the step is projected onto it: the solver's slack must
-        # not let a joint creep past its limit tick after tick. The bounds are checked after.
-        np.clip(dq, self._lo, self._hi, out=dq)
+        if not strict:
+            # Within tolerance of the box, the step is projected onto it: the solver's slack
+            # must not let a joint creep past its limit tick after tick. Bounds are checked after.
+            np.clip(dq, self._lo, self._hi, out=dq)
         e = C @ dq + d
         violated = [
             slot.fixture.name
             for slot, (bound, slot_tol) in zip(self._slots, radii)
             if slot.kind != "none"
-            and _bound_violation(slot, e[slot.start : slot.stop], bound) > slot_tol
+            and _bound_violation(slot, e[slot.start : slot.stop], bound)
+            > (0.0 if strict else slot_tol)
         ]
+        if violated and strict:
+            return None
         res = M @ dq - t
         residual = math.sqrt(float(res @ res))
         if violated:
@@ -422,9 +500,12 @@ class FixtureProgram:
                 zero,
                 residual,
                 solve_us,
+                solver_called=True,
             )
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap.
         if residual > self.safety.max_residual_ratio * math.sqrt(float(t @ t)) + 1e-3 * unit:
+            if strict:
+                return None
             worst = max(
                 zip(self._slots, rows),
                 key=lambda sr: float(
@@ -438,9 +519,10 @@ class FixtureProgram:
                 zero,
                 residual,
                 solve_us,
+                solver_called=True,
             )
         status = Status.RELAXED if scale > 1.0 else Status.OK
-        return TickReport(status, (), "", dq, residual, solve_us)
+        return TickReport(status, (), "", dq, residual, solve_us, solver_called=not strict)
 
 
 def _det3(G) -> float:

@@ -121,7 +121,10 @@ class TickReport:
         message: A one-line human-readable explanation.
         dq: The step commanded (zeros on a hold), shape (n,).
         residual: The objective residual ‖M Δq − t‖ over all fixtures (m or rad per tick).
-        solve_time_us: Wall time of the solver call (µs); 0 if it was not called.
+        solve_time_us: Wall time of computing the step (µs): the unconstrained minimiser's
+            linear solve, and the solver call when one was made; 0 if neither ran.
+        solver_called: True if the Drake solver ran this tick; False when the objective's own
+            minimiser already satisfied every bound (or the tick held before solving).
     """
 
     status: Status
@@ -130,6 +133,7 @@ class TickReport:
     dq: np.ndarray = field(default_factory=lambda: np.zeros(0))
     residual: float = 0.0
     solve_time_us: float = 0.0
+    solver_called: bool = False
 
     def __post_init__(self):
         self.dq.flags.writeable = False

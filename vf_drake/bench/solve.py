@@ -13,7 +13,8 @@ representation, for each Drake solver that takes it, and timed over many ticks a
 Each tick is a different (q, V_user) sample, so bounds are active on some ticks and not on
 others; the configurations take turns in blocks of ticks, so the machine's load falls on all
 alike. Timed: ``FixtureProgram.Solve`` (coefficient update + solve + safety checks), and the
-solver call alone (``report.solve_time_us``). The fixture rows are computed before timing.
+solver call alone (``report.solve_time_us``). The fixture rows are computed before timing. The
+program's unconstrained first try is off here, so every tick times the solver.
 """
 
 import os
@@ -167,8 +168,13 @@ class _Configuration:
             representation="polyhedral" if self.polyhedral else "exact",
             facets=shape,
         )
+        # The table times the solver, as the paper's does: no unconstrained shortcut.
         problem = VirtualFixtureProblem(
-            robot.plant, fixtures, joint_limits=robot.joint_limits, solver=solver
+            robot.plant,
+            fixtures,
+            joint_limits=robot.joint_limits,
+            solver=solver,
+            unconstrained_first=False,
         )
         self.program = problem.programs[0]
         self.tolerance = fixtures[0].tolerance
