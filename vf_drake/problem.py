@@ -274,15 +274,18 @@ class VirtualFixtureProblem:
         return TickResult(report, errors, goals, kinematics)
 
     def _Held(self, status: Status, message: str) -> TickResult:
-        report = TickReport(status, (), message, np.zeros(self.num_joints))
+        report = TickReport(status, (), message, self._zero_step())
         return TickResult(report, self._no_errors.copy(), self._no_goals.copy(), {})
 
     def _input_check(self, V_user, user_ok, input_valid) -> TickReport | None:
-        zero = np.zeros(self.num_joints)
         if not input_valid:
-            return TickReport(Status.INPUT_INVALID, (), "the user input is invalid or stale", zero)
+            return TickReport(
+                Status.INPUT_INVALID, (), "the user input is invalid or stale", self._zero_step()
+            )
         if not user_ok:
-            return TickReport(Status.NON_FINITE, (), "the user input is not finite", zero)
+            return TickReport(
+                Status.NON_FINITE, (), "the user input is not finite", self._zero_step()
+            )
         speed = math.sqrt(float(V_user[3:] @ V_user[3:]))
         angular = math.sqrt(float(V_user[:3] @ V_user[:3]))
         if speed > self.safety.max_input_speed or angular > self.safety.max_input_angular_speed:
@@ -292,9 +295,12 @@ class VirtualFixtureProblem:
                 f"the user input asks for {speed:.3g} m/s and {angular:.3g} rad/s; limits are "
                 f"{self.safety.max_input_speed:g} m/s and "
                 f"{self.safety.max_input_angular_speed:g} rad/s",
-                zero,
+                self._zero_step(),
             )
         return None
+
+    def _zero_step(self) -> np.ndarray:
+        return np.zeros(self.num_joints)
 
     def FrameKinematics(self, q: np.ndarray, frame_name: str) -> FrameKinematics:
         """Returns the named task frame's kinematics at q (for metrics and visualization)."""

@@ -433,7 +433,7 @@ class FixtureProgram:
                 smallest = 0.5 * (a + c) - math.hypot(0.5 * (a - c), b)
             else:
                 G = C @ C.T
-                trace = G[0, 0] + G[1, 1] + G[2, 2]
+                trace = float(G.trace())
                 # σ_min² ≥ det(G)/trace(G)^(k−1): a cheap sufficient test before the exact one.
                 if trace > 0 and _det3(G) >= limit2 * trace * trace:
                     continue
@@ -465,7 +465,8 @@ class FixtureProgram:
         zero = np.zeros(n)
         tol = self.safety.bound_tolerance
         # NaN fails the comparison, so a non-finite step is caught here too.
-        if not float(np.maximum(self._lo - dq, dq - self._hi).max()) <= (0.0 if strict else tol):
+        outside = float(np.maximum(self._lo - dq, dq - self._hi).max())
+        if not outside <= (0.0 if strict else tol):
             if strict:
                 return None
             return TickReport(
@@ -476,7 +477,7 @@ class FixtureProgram:
                 solve_time_us=solve_us,
                 solver_called=True,
             )
-        if not strict:
+        if outside > 0.0:
             # Within tolerance of the box, the step is projected onto it: the solver's slack
             # must not let a joint creep past its limit tick after tick. Bounds are checked after.
             np.clip(dq, self._lo, self._hi, out=dq)
@@ -526,11 +527,9 @@ class FixtureProgram:
 
 
 def _det3(G) -> float:
-    return float(
-        G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
-        - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
-        + G[0, 2] * (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0])
-    )
+    # In Python floats: indexing a 3×3 array entry by entry costs more than the arithmetic.
+    (a, b, c), (d, e, f), (g, h, i) = G.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def _bound_violation(slot: _Slot, e: np.ndarray, bound) -> float:
