@@ -75,5 +75,5 @@ def test_without_regularisation_the_solver_decides(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm, regularization=0.0)
     problem = _problem(arm, tip, tip_kinematics.p_WF, joint_limits=limits)
     report = problem.Solve(Q0, np.array([0, 0, 0.1, 0.001, 0, 0]), H).report
-    # Q = 2MᵀM is singular for a redundant arm: no LAPACK step, the solver picks the step.
+    # Q = 2MᵀM is singular for a redundant arm: no Cholesky step, the solver picks the step.
     assert report.moves and report.solver_called

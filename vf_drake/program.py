@@ -13,14 +13,15 @@ expressions costs milliseconds. Every binding's description names its fixture. A
 the step is checked against every bound and the objective before it is allowed to move the
 robot (:mod:`vf_drake.safety`).
 
-Each tick first tries the minimiser of the objective alone, Δq* = −Q⁻¹b (one 7×7 LAPACK
-solve): when Δq* satisfies every bound and the joint box strictly, it is the optimum of the
-whole program (the KKT conditions hold with zero multipliers), and the solver is not called —
-the first step of an active-set method. The fixtures' nominal motion drives their errors back
-to zero, so in normal operation no bound is active and this is the common tick; the solver runs
-whenever a bound binds (the surgeon pushes against a fixture, a target jumps). While bounds
-keep binding, the try is skipped for 1, 2, 4, … up to :data:`MAX_UNCONSTRAINED_BACKOFF` ticks
-after each miss, so a run of constrained ticks does not pay for it each time.
+Each tick first tries the minimiser of the objective alone, Δq* = −Q⁻¹b (one Cholesky solve,
+LAPACK's ``dposv``): when Δq* satisfies every bound and the joint box strictly, it is the
+optimum of the whole program (the KKT conditions hold with zero multipliers), and the solver is
+not called — the first step of an active-set method. The fixtures' nominal motion drives their
+errors back to zero, so in normal operation no bound is active and this is the common tick;
+the solver runs whenever a bound binds (the surgeon pushes against a fixture, a target jumps).
+While bounds keep binding, the try is skipped for 1, 2, 4, … up to
+:data:`MAX_UNCONSTRAINED_BACKOFF` ticks after each miss, so a run of constrained ticks does not
+pay for it each time.
 """
 
 import math
@@ -39,6 +40,7 @@ from pydrake.solvers import (
     SolutionResult,
     SolverOptions,
 )
+from scipy.linalg.lapack import dposv
 
 from vf_drake.errors import FixtureError, SolverError, format_choices
 from vf_drake.fixtures.base import Fixture, FixtureRows
@@ -285,13 +287,12 @@ class FixtureProgram:
 
         start = time.perf_counter()
         if self._try_unconstrained(Q):
-            try:
-                dq = np.linalg.solve(Q, minus_b) * unit
-            except np.linalg.LinAlgError:  # exactly singular: the solver decides
-                dq = None
+            # LAPACK's Cholesky solve: Q is symmetric; info > 0 says it is not positive definite.
+            _, x, info = dposv(Q, minus_b)
             report = None
-            if dq is not None:
-                report = self._check(dq, (time.perf_counter() - start) * 1e6, *check, strict=True)
+            if info == 0:
+                elapsed_us = (time.perf_counter() - start) * 1e6
+                report = self._check(x * unit, elapsed_us, *check, strict=True)
             if report is not None:
                 self._unconstrained_backoff = 0
                 return report
