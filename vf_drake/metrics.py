@@ -87,6 +87,9 @@ def FormatMetrics(metrics: dict) -> str:
         f"tick time: median {_fmt(metrics['tick_time_us']['median'])} µs, "
         f"p99 {_fmt(metrics['tick_time_us']['p99'])} µs",
     ]
+    share = metrics.get("solver_call_share")
+    if share is not None:
+        lines[-1] += f"; a bound was active (solver called) on {100 * share:.1f} % of ticks"
     for key, label in (
         ("tremor_attenuation_db", "tremor attenuation"),
         ("tremor_attenuation_angular_db", "angular tremor attenuation"),
