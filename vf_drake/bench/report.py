@@ -35,8 +35,13 @@ def Targets(results: dict) -> dict:
     targets = {}
 
     rcm = ticks.get("virtual_rcm", {})
+    warm = rcm.get("back_to_back_median_us")
     targets["virtual_rcm_tick_median_us"] = _target(
-        rcm.get("median_us"), RCM_TICK_LIMIT_US, "≤", "virtual_rcm: two frames, exact bounds"
+        rcm.get("median_us"),
+        RCM_TICK_LIMIT_US,
+        "≤",
+        "virtual_rcm: two frames, exact bounds, in the simulation loop"
+        + (f" (back to back {warm:.0f} µs)" if warm else ""),
     )
 
     heaviest, phase = None, None
@@ -168,11 +173,12 @@ def _FormatSolveTable(table: list) -> str:
 def _FormatTicks(ticks: dict) -> str:
     header = (
         f"{'scenario':<28} {'plant':<9} {'ticks':>6} {'median µs':>10} {'p99 µs':>9} "
-        f"{'solve µs':>9} {'RTF':>6} {'ctrl':>5}  heaviest phase (median µs)"
+        f"{'solve µs':>9} {'b2b µs':>7} {'RTF':>6} {'ctrl':>5}  heaviest phase (median µs)"
     )
     lines = [
         "(b) The full controller tick (kinematics, rows, update, solve, safety) at 1 kHz, "
-        "RTF = simulated / wall time,\n    ctrl = share of the wall time in controller ticks:",
+        "RTF = simulated / wall time,\n    ctrl = share of the wall time in controller ticks, "
+        "b2b = the logged ticks replayed back to back (warm caches):",
         header,
         "-" * len(header),
     ]
@@ -188,7 +194,8 @@ def _FormatTicks(ticks: dict) -> str:
         lines.append(
             f"{name:<28} {t['plant_mode']:<9} {t['ticks']:>6d} {_fmt(t['median_us']):>10} "
             f"{_fmt(t['p99_us']):>9} {_fmt(t['solve_median_us']):>9} "
-            f"{t['real_time_factor']:>6.2f} {100 * t['controller_share']:>4.0f}%  {heavy_text}"
+            f"{_fmt(t.get('back_to_back_median_us')):>7} {t['real_time_factor']:>6.2f} "
+            f"{100 * t['controller_share']:>4.0f}%  {heavy_text}"
         )
     return "\n".join(lines)
 

@@ -7,6 +7,11 @@ port) at every tick; the median and p99 are taken after the first ticks (the war
 and per phase (suturing's substeps differ in their fixtures). The real-time factor is simulated
 time over wall time of the whole simulation — the diagram's other systems and the loggers
 included; ``controller_share`` is the fraction of that wall time spent in controller ticks.
+
+``back_to_back_median_us`` replays the logged ticks (measured q, user input, validity, phase)
+through the controller's problem one after another, with nothing in between: the tick's cost
+with warm caches. Inside the simulation the plant's step runs between ticks and evicts them, so
+the in-loop tick (``median_us``, the figure the targets use) costs about twice as much.
 """
 
 import time
@@ -42,7 +47,8 @@ def MeasureScenarioTicks(
         progress: Called with one line per scenario.
 
     Returns:
-        ``{name: {"median_us", "p99_us", "real_time_factor", "simulated_s", "wall_s",
+        ``{name: {"median_us", "p99_us", "back_to_back_median_us", "real_time_factor",
+        "simulated_s", "wall_s",
         "ticks", "solve_median_us", "solver_call_share", "controller_share", "plant_mode", "holds",
         "phases": {phase: {"median_us", "p99_us", "ticks"}}}}``; a scenario that does not load
         or run gives ``{"error": msg}``.
@@ -125,4 +131,25 @@ def _TickStats(run, scenario, warmup_ticks: int, build_and_run_wall: float) -> d
         "plant_mode": scenario.plant.mode,
         "holds": int(np.sum(codes > 1)),
         "phases": phases,
+        "back_to_back_median_us": _ReplayBackToBack(run, keep),
     }
+
+
+def _ReplayBackToBack(run, keep) -> float:
+    """The median time (µs) of the logged ticks ``keep`` replayed through the controller's
+    problem back to back, in order (curve searches and the solver backoff carry over)."""
+    controller = run.simulations[0].controller
+    problem, period = controller.problem, controller.control_period
+    log = run.logs[0]
+    times = []
+    for k in np.flatnonzero(keep):
+        start = time.perf_counter()
+        problem.Solve(
+            log.q[k],
+            log.user_input[k],
+            period,
+            phase=int(log.phase[k]),
+            input_valid=bool(log.input_valid[k]),
+        )
+        times.append((time.perf_counter() - start) * 1e6)
+    return TimingStats(times)["median_us"]
