@@ -1,8 +1,8 @@
 """Small 3-D vector helpers used on the control tick.
 
 They exist because the tick is budgeted in microseconds: ``numpy.cross`` costs about 16 µs on a
-3-vector here, the explicit formula below about 1.5 µs. Everything else (rotations, transforms,
-splines) comes from Drake.
+3-vector here, the explicit formula below in Python floats about 0.7 µs. Everything else
+(rotations, transforms, splines) comes from Drake.
 """
 
 import math
@@ -13,9 +13,10 @@ from vf_drake.errors import FixtureError
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Returns a × b for two 3-vectors."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
+    """Returns a × b for two 3-vectors (arrays or sequences)."""
+    # Python floats: arithmetic on numpy scalars costs three times as much.
+    a0, a1, a2 = a.tolist() if isinstance(a, np.ndarray) else a
+    b0, b1, b2 = b.tolist() if isinstance(b, np.ndarray) else b
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
@@ -40,13 +41,16 @@ def perpendicular_basis(d: np.ndarray) -> np.ndarray:
     d), so a polyhedral approximation built on it does not spin from tick to tick: the paper's
     rotation R₃ of eq. 22.13, which "is not unique".
     """
-    k = int(np.argmin(np.abs(d)))
-    seed = np.zeros(3)
-    seed[k] = 1.0
-    b1 = seed - d * float(d[k])
-    b1 /= math.sqrt(float(b1 @ b1))
-    b2 = cross3(d, b1)
-    return np.column_stack((b1, b2))
+    # In Python floats: on a 3-vector, numpy's per-call overhead costs more than the arithmetic.
+    x, y, z = d.tolist()
+    ax, ay, az = abs(x), abs(y), abs(z)
+    k = 0 if ax <= ay and ax <= az else (1 if ay <= az else 2)
+    dk = (x, y, z)[k]
+    b = [-x * dk, -y * dk, -z * dk]  # e_k − d d_k
+    b[k] += 1.0
+    scale = 1.0 / math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    p, q, r = b[0] * scale, b[1] * scale, b[2] * scale
+    return np.array([[p, y * r - z * q], [q, z * p - x * r], [r, x * q - y * p]])
 
 
 def clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
