@@ -84,8 +84,7 @@ class TaskFrameEvaluator:
         X_BF = parent.GetFixedPoseInBodyFrame() @ task_frame.X_PF
         self._X_BF = X_BF
         self._p_BoFo_B = X_BF.translation().copy()
-        self._R_BF = X_BF.rotation().matrix().copy()
-        self._axis_B = self._R_BF @ np.array(task_frame.axis_F)
+        self._axis_F = np.array(task_frame.axis_F)
         self._world = plant.world_frame()
 
     @property
@@ -94,9 +93,10 @@ class TaskFrameEvaluator:
 
     def Calc(self, plant_context) -> FrameKinematics:
         """Returns the frame's kinematics at the positions set in ``plant_context``."""
-        X_WB = self._plant.EvalBodyPoseInWorld(plant_context, self._body).GetAsMatrix34()
-        R_WB = X_WB[:, :3]
-        p_WF = X_WB[:, 3] + R_WB @ self._p_BoFo_B
+        # X_WF composed in C++ and copied out once: [R_WF | p_WF], shape (3, 4).
+        X_WF = self._plant.EvalBodyPoseInWorld(plant_context, self._body) @ self._X_BF
+        X_WF = X_WF.GetAsMatrix34()
+        R_WF = X_WF[:, :3]
         J_WF = self._plant.CalcJacobianSpatialVelocity(
             plant_context,
             JacobianWrtVariable.kV,
@@ -105,7 +105,7 @@ class TaskFrameEvaluator:
             self._world,
             self._world,
         )
-        return FrameKinematics(p_WF, R_WB @ self._R_BF, R_WB @ self._axis_B, J_WF)
+        return FrameKinematics(X_WF[:, 3], R_WF, R_WF @ self._axis_F, J_WF)
 
 
 def _find_frame(plant, name: str, model_instance: str | None):

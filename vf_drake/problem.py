@@ -239,12 +239,14 @@ class VirtualFixtureProblem:
         self.plant.SetPositions(context, q)
         kinematics = {name: ev.Calc(context) for name, ev in self._phase_evaluators[phase]}
         V_user = np.asarray(V_user, dtype=float)
+        # Six Python floats: cheaper to test and to take norms of than a small array.
+        user = V_user.tolist()
         # The sum is the fast test; finite entries whose sum overflows (1e308) are finite, and
         # the range check below refuses them as out of range rather than "not finite".
-        user_ok = math.isfinite(float(V_user.sum())) or bool(np.isfinite(V_user).all())
+        user_ok = math.isfinite(sum(user)) or all(map(math.isfinite, user))
         V = V_user if user_ok else self._zero6
         command = self.command_frame.name
-        turning = bool(V[:3].any())
+        turning = user_ok and any(user[:3])
         p_WC = kinematics[command].p_WF
         shifted = {}
         rows = []
@@ -267,7 +269,7 @@ class VirtualFixtureProblem:
         for i, g in enumerate(self.phases[phase].goals):
             goals[i] = g.measure.error(kinematics[g.measure.frame.name])
 
-        report = self._input_check(V_user, user_ok, input_valid)
+        report = self._input_check(user, user_ok, input_valid)
         if report is None:
             scale = self.safety.relax_scale if relax else 1.0
             report = self.programs[phase].Solve(rows, q, period, tolerance_scale=scale)
@@ -277,7 +279,7 @@ class VirtualFixtureProblem:
         report = TickReport(status, (), message, self._zero_step())
         return TickResult(report, self._no_errors.copy(), self._no_goals.copy(), {})
 
-    def _input_check(self, V_user, user_ok, input_valid) -> TickReport | None:
+    def _input_check(self, user: list, user_ok, input_valid) -> TickReport | None:
         if not input_valid:
             return TickReport(
                 Status.INPUT_INVALID, (), "the user input is invalid or stale", self._zero_step()
@@ -286,8 +288,8 @@ class VirtualFixtureProblem:
             return TickReport(
                 Status.NON_FINITE, (), "the user input is not finite", self._zero_step()
             )
-        speed = math.sqrt(float(V_user[3:] @ V_user[3:]))
-        angular = math.sqrt(float(V_user[:3] @ V_user[:3]))
+        angular = math.hypot(*user[:3])
+        speed = math.hypot(*user[3:])
         if speed > self.safety.max_input_speed or angular > self.safety.max_input_angular_speed:
             return TickReport(
                 Status.INPUT_OUT_OF_RANGE,

@@ -206,6 +206,9 @@ class FixtureProgram:
         self._unit_weights = all(f.weight == 1.0 for f in self.fixtures)
         self._box = self.prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), self.dq)
         self._box.evaluator().set_description("joint_limits: position and rate bounds")
+        # The evaluators written every solved tick, fetched once.
+        self._objective_cost = self._objective.evaluator()
+        self._box_bounds = self._box.evaluator()
         self.solver_name = solver
         self._solver, self._options = _make_solver(solver, solver_options, self._slots)
         self._result = MathematicalProgramResult()
@@ -237,8 +240,6 @@ class FixtureProgram:
         Returns:
             A :class:`TickReport`; its ``dq`` is zero unless its status moves the robot.
         """
-        n = self.num_joints
-        zero = np.zeros(n)
         # The objective's rows, each scaled by √w_i, stacked.
         if self._unit_weights:
             M = np.concatenate([r.objective_matrix for r in rows])
@@ -255,11 +256,15 @@ class FixtureProgram:
             )
         # One sum of squares over everything: NaN, ±inf, and values so absurd (≳ 1e154) that
         # the program's products overflow (a prismatic joint read as 1e300 m) all show up.
-        if not math.isfinite(_squares(M) + _squares(t) + _squares(C) + _squares(d) + _squares(q)):
+        tt = float(t @ t)
+        if not math.isfinite(_squares(M) + tt + _squares(C) + _squares(d) + _squares(q)):
             bad = tuple(s.fixture.name for s, r in zip(self._slots, rows) if not _finite_rows(r))
             what = f"fixtures {list(bad)}" if bad else "the robot state"
             return TickReport(
-                Status.NON_FINITE, bad, f"non-finite or overflowing values from {what}", zero
+                Status.NON_FINITE,
+                bad,
+                f"non-finite or overflowing values from {what}",
+                self._zero_step(),
             )
 
         singular = self._near_singular(rows)
@@ -269,21 +274,20 @@ class FixtureProgram:
                 singular,
                 f"bounded directions of {list(singular)} have lost rank "
                 f"(σ_min < {self.safety.min_singular_value:g})",
-                zero,
+                self._zero_step(),
             )
 
         unit = SPEED_SCALE * period
         inv_unit = 1.0 / unit
-        t_scaled = t * inv_unit
         # The objective in the program's units: ½xᵀQx + bᵀx + c over x = Δq/unit.
         Q = 2.0 * (M.T @ M) + self._regularization
-        minus_b = 2.0 * (t_scaled @ M)
+        minus_b = (t @ M) * (2.0 * inv_unit)
         radii = [
             self._bound_radius(slot, r, tolerance_scale) for slot, r in zip(self._slots, rows)
         ]
         lo, hi = self.joint_limits.step_bounds(q, period)
         self._lo, self._hi = lo, hi
-        check = (rows, radii, tolerance_scale, unit, M, t, C, d)
+        check = (rows, radii, tolerance_scale, unit, M, t, tt, C, d)
 
         start = time.perf_counter()
         if self._try_unconstrained(Q):
@@ -301,17 +305,19 @@ class FixtureProgram:
                 2 * self._unconstrained_backoff or 1, MAX_UNCONSTRAINED_BACKOFF
             )
 
-        self._objective.evaluator().UpdateCoefficients(
-            Q, -minus_b, float(t_scaled @ t_scaled), True
-        )
+        self._objective_cost.UpdateCoefficients(Q, -minus_b, tt * inv_unit * inv_unit, True)
         for slot, r, (bound, _) in zip(self._slots, rows, radii):
             self._write_bound(slot, r, bound, inv_unit)
-        self._box.evaluator().set_bounds(lo * inv_unit, hi * inv_unit)
+        self._box_bounds.set_bounds(lo * inv_unit, hi * inv_unit)
         try:
             self._solver.Solve(self.prog, None, self._options, self._result)
         except RuntimeError as e:  # a solver that throws must not take the robot with it
             return TickReport(
-                Status.SOLVER_FAILED, (), f"solver error: {e}", zero, solver_called=True
+                Status.SOLVER_FAILED,
+                (),
+                f"solver error: {e}",
+                self._zero_step(),
+                solver_called=True,
             )
         solve_us = (time.perf_counter() - start) * 1e6
         outcome = self._result.get_solution_result()
@@ -322,7 +328,7 @@ class FixtureProgram:
                     Status.INFEASIBLE,
                     culprits,
                     f"no step satisfies every bound; {list(culprits)} cannot be met from here",
-                    zero,
+                    self._zero_step(),
                     solve_time_us=solve_us,
                     solver_called=True,
                 )
@@ -330,12 +336,16 @@ class FixtureProgram:
                 Status.SOLVER_FAILED,
                 (),
                 f"{self.solver_name} returned {outcome.name}",
-                zero,
+                self._zero_step(),
                 solve_time_us=solve_us,
                 solver_called=True,
             )
         dq = self._result.get_x_val() * unit
         return self._check(dq, solve_us, *check, strict=False)
+
+    def _zero_step(self) -> np.ndarray:
+        # A fresh array per hold: a report's step is read-only and shared.
+        return np.zeros(self.num_joints)
 
     def _try_unconstrained(self, Q) -> bool:
         """Whether to try the objective's own minimiser this tick (backoff and conditioning)."""
@@ -429,14 +439,13 @@ class FixtureProgram:
                 row = C[0]
                 smallest = float(row @ row)
             elif k == 2:
-                G = C @ C.T
-                a, b, c = G[0, 0], G[0, 1], G[1, 1]
+                (a, b), (_, c) = (C @ C.T).tolist()
                 smallest = 0.5 * (a + c) - math.hypot(0.5 * (a - c), b)
             else:
                 G = C @ C.T
-                trace = float(G.trace())
+                trace, det = _trace_det3(G)
                 # σ_min² ≥ det(G)/trace(G)^(k−1): a cheap sufficient test before the exact one.
-                if trace > 0 and _det3(G) >= limit2 * trace * trace:
+                if trace > 0 and det >= limit2 * trace * trace:
                     continue
                 smallest = np.linalg.eigvalsh(G)[0]
             if smallest < limit2:
@@ -454,16 +463,15 @@ class FixtureProgram:
         return tuple(culprits)
 
     def _check(
-        self, dq, solve_us, rows, radii, scale, unit, M, t, C, d, *, strict: bool
+        self, dq, solve_us, rows, radii, scale, unit, M, t, tt, C, d, *, strict: bool
     ) -> TickReport | None:
         """Checks a step against every bound and the objective (C, d: the stacked bounds).
 
-        ``strict`` is for the unconstrained step: it must lie inside every bound and the box
-        with no tolerance (then it is the program's optimum), and None means "call the solver".
-        Otherwise the solver's step may miss by the tolerances, and a miss beyond them holds.
+        ``tt`` is t·t. ``strict`` is for the unconstrained step: it must lie inside every bound
+        and the box with no tolerance (then it is the program's optimum), and None means "call
+        the solver". Otherwise the solver's step may miss by the tolerances, and a miss beyond
+        them holds.
         """
-        n = self.num_joints
-        zero = np.zeros(n)
         tol = self.safety.bound_tolerance
         # NaN fails the comparison, so a non-finite step is caught here too.
         outside = float(np.maximum(self._lo - dq, dq - self._hi).max())
@@ -474,7 +482,7 @@ class FixtureProgram:
                 Status.SOLUTION_TOO_LARGE,
                 ("joint_limits",),
                 "the solver's step is not finite or leaves the joint position/rate box",
-                zero,
+                self._zero_step(),
                 solve_time_us=solve_us,
                 solver_called=True,
             )
@@ -499,13 +507,13 @@ class FixtureProgram:
                 Status.BOUND_VIOLATED,
                 tuple(violated),
                 f"the solver's step violates the bounds of {violated} by more than {tol:g}",
-                zero,
+                self._zero_step(),
                 residual,
                 solve_us,
                 solver_called=True,
             )
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap.
-        if residual > self.safety.max_residual_ratio * math.sqrt(float(t @ t)) + 1e-3 * unit:
+        if residual > self.safety.max_residual_ratio * math.sqrt(tt) + 1e-3 * unit:
             if strict:
                 return None
             worst = max(
@@ -518,7 +526,7 @@ class FixtureProgram:
                 Status.RESIDUAL_TOO_LARGE,
                 (worst.fixture.name,),
                 f"objective residual {residual:.3g} exceeds what standing still gives",
-                zero,
+                self._zero_step(),
                 residual,
                 solve_us,
                 solver_called=True,
@@ -527,10 +535,11 @@ class FixtureProgram:
         return TickReport(status, (), "", dq, residual, solve_us, solver_called=not strict)
 
 
-def _det3(G) -> float:
+def _trace_det3(G) -> tuple[float, float]:
+    """The trace and determinant of a 3×3 matrix."""
     # In Python floats: indexing a 3×3 array entry by entry costs more than the arithmetic.
     (a, b, c), (d, e, f), (g, h, i) = G.tolist()
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return a + e + i, a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def _bound_violation(slot: _Slot, e: np.ndarray, bound) -> float:
