@@ -1,4 +1,4 @@
-"""FixtureProgram's unconstrained first try: the objective's own minimiser when no bound binds."""
+"""FixtureProgram's steps without the solver: the objective's minimiser, the active-set guess."""
 
 import numpy as np
 
@@ -46,26 +46,60 @@ def test_with_no_bound_active_the_step_is_the_solvers_without_the_solver(arm, ti
         q = q + a.dq
 
 
-def test_an_active_bound_goes_to_the_solver_and_still_holds(arm, tip, tip_kinematics):
+def test_an_active_ball_is_held_on_its_sphere_without_the_solver(arm, tip, tip_kinematics):
     centre = tip_kinematics.p_WF
     # "follow": the objective pushes the tip out of the ball, so the bound must stop it.
     problem = _problem(arm, tip, centre, nominal="follow")
+    solved = _problem(arm, tip, centre, nominal="follow", unconstrained_first=False)
+    q = Q0.copy()
+    out = np.array([0, 0, 0, 0.01, 0, 0])
+    distances = []
+    for _ in range(40):
+        report, reference = problem.Solve(q, out, H).report, solved.Solve(q, out, H).report
+        assert report.moves and not report.solver_called
+        kinematics = problem.FrameKinematics(q, "tip")
+        J = kinematics.J_WF
+        # The bound on the linearised motion holds to rounding, not to the solver's 1e-6; past
+        # ε (by the last step's curvature) the bound is the error now ("approach" recovery).
+        radius = max(EPSILON, np.linalg.norm(kinematics.p_WF - centre))
+        assert np.linalg.norm(kinematics.p_WF + J[3:] @ report.dq - centre) <= radius + 1e-15
+        # The solver's step to its tolerance (Clarabel's 1e-6 of the 10 µm unit: ~10 nm), and
+        # no worse an objective.
+        np.testing.assert_allclose(J @ report.dq, J @ reference.dq, rtol=0, atol=1e-8)
+        assert _objective(problem, q, out, report.dq) <= (
+            _objective(problem, q, out, reference.dq) + 1e-15
+        )
+        q = q + report.dq
+        distances.append(np.linalg.norm(problem.FrameKinematics(q, "tip").p_WF - centre))
+    # The tip reached the sphere and stays on it (beyond it only by the step's curvature).
+    assert max(distances) <= EPSILON + 1e-9
+    assert distances[-1] >= EPSILON - 1e-9
+    # Pushed back in, the bound lets go and the step is again the objective's own minimiser.
+    report = problem.Solve(q, -out, H).report
+    assert report.moves and not report.solver_called
+
+
+def test_a_guess_the_active_set_cannot_answer_goes_to_the_solver(arm, tip, tip_kinematics):
+    # Joint rates so low that a push out of the ball meets the joint box and the sphere at once:
+    # no closed-form step for a sphere with linear rows, so the solver decides — and holds both.
+    limits = JointLimits.FromPlant(arm, rate_scale=0.01)
+    centre = tip_kinematics.p_WF
+    problem = _problem(arm, tip, centre, nominal="follow", joint_limits=limits)
     q = Q0.copy()
     called = []
-    out = np.array([0, 0, 0, 0.01, 0, 0])
-    for _ in range(40):
-        report = problem.Solve(q, out, H).report
+    for _ in range(60):
+        report = problem.Solve(q, np.array([0, 0, 0, 0.01, 0, 0]), H).report
         assert report.moves
         called.append(report.solver_called)
         q = q + report.dq
         distance = np.linalg.norm(problem.FrameKinematics(q, "tip").p_WF - centre)
         assert distance <= EPSILON + 2e-6
-    # Inside the ball the first ticks need no solver; at its surface every tick does.
-    assert not called[0] and all(called[-20:])
-    # Pushed back in, the bound lets go and the first try returns within the backoff.
+        assert np.all(np.abs(report.dq) <= limits.rate * H * (1 + 1e-9))
+    assert sum(called) >= 20
+    # Pushed back in, the bounds let go and the first try returns within its backoff.
     back = []
     for _ in range(MAX_UNCONSTRAINED_BACKOFF + 2):
-        report = problem.Solve(q, -out, H).report
+        report = problem.Solve(q, np.array([0, 0, 0, -0.01, 0, 0]), H).report
         back.append(report.solver_called)
         q = q + report.dq
     assert not back[-1]

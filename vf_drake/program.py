@@ -17,11 +17,14 @@ Each tick first tries the minimiser of the objective alone, Δq* = −Q⁻¹b (o
 LAPACK's ``dposv``): when Δq* satisfies every bound and the joint box strictly, it is the
 optimum of the whole program (the KKT conditions hold with zero multipliers), and the solver is
 not called — the first step of an active-set method. The fixtures' nominal motion drives their
-errors back to zero, so in normal operation no bound is active and this is the common tick;
-the solver runs whenever a bound binds (the surgeon pushes against a fixture, a target jumps).
-While bounds keep binding, the try is skipped for 1, 2, 4, … up to
-:data:`MAX_UNCONSTRAINED_BACKOFF` ticks after each miss, so a run of constrained ticks does not
-pay for it each time.
+errors back to zero, so in normal operation no bound is active and this is the common tick.
+When a bound binds (the surgeon pushes against a fixture, a target jumps), the bounds Δq*
+leaves are guessed active (:mod:`vf_drake.active_set`): linear rows held at equality, or one
+norm bound held on its sphere; when the multipliers have the right sign and every bound and
+the box hold, that step is the optimum (KKT) and the solver is still not called. Otherwise the
+solver decides, and the try is skipped for 1, 2, 4, … up to
+:data:`MAX_UNCONSTRAINED_BACKOFF` ticks after each such miss, so a run of ticks the guess cannot
+answer does not pay for it each time.
 """
 
 import math
@@ -42,6 +45,7 @@ from pydrake.solvers import (
 )
 from scipy.linalg.lapack import dposv
 
+from vf_drake.active_set import EqualityStep, SphereStep
 from vf_drake.errors import FixtureError, SolverError, format_choices
 from vf_drake.fixtures.base import Fixture, FixtureRows
 from vf_drake.fixtures.joint_limits import JointLimits
@@ -83,6 +87,13 @@ MIN_CONDITIONING = 1e-12
 
 #: The most ticks the unconstrained try is skipped after it missed (see the module docstring).
 MAX_UNCONSTRAINED_BACKOFF = 16
+
+#: Active-set iterations after the unconstrained try misses (rows join or leave the set).
+MAX_ACTIVE_SET_ITERATIONS = 8
+
+#: How far (m or rad) a step from the active-set guess may lie outside a bound or the joint box:
+#: rounding only, a thousandth of what the solver's step is allowed (``bound_tolerance``).
+ACTIVE_SET_SLACK = 1e-9
 
 #: Fraction of ``bound_tolerance`` accepted while an approach bound equals the current error.
 RATCHET_FRACTION = 0.01
@@ -214,6 +225,7 @@ class FixtureProgram:
         self._result = MathematicalProgramResult()
         self._lo = np.zeros(n)
         self._hi = np.zeros(n)
+        self._eye = np.eye(n)  # the box's rows, for the active-set guess
 
     @property
     def num_constraint_rows(self) -> int:
@@ -292,11 +304,13 @@ class FixtureProgram:
         start = time.perf_counter()
         if self._try_unconstrained(Q):
             # LAPACK's Cholesky solve: Q is symmetric; info > 0 says it is not positive definite.
-            _, x, info = dposv(Q, minus_b)
+            factor, x, info = dposv(Q, minus_b)
             report = None
             if info == 0:
                 elapsed_us = (time.perf_counter() - start) * 1e6
                 report = self._check(x * unit, elapsed_us, *check, strict=True)
+                if report is None:
+                    report = self._active_set_step(factor, x, start, check)
             if report is not None:
                 self._unconstrained_backoff = 0
                 return report
@@ -342,6 +356,109 @@ class FixtureProgram:
             )
         dq = self._result.get_x_val() * unit
         return self._check(dq, solve_us, *check, strict=False)
+
+    def _active_set_step(self, factor, x0, start, check) -> TickReport | None:
+        """The optimum when the bounds x₀ violates are the active ones (module docstring).
+
+        Holds the violated linear rows at equality (rows whose multiplier has the wrong sign
+        leave, rows the step still violates join, up to :data:`MAX_ACTIVE_SET_ITERATIONS`
+        times) or, when one norm bound alone is
+        violated, puts the bound's error on its sphere (:mod:`vf_drake.active_set`). Returns
+        the step's report if the multipliers have an active bound's sign and every bound and the
+        box hold (KKT: the program's optimum), else None — the solver decides.
+        """
+        radii, unit, C, d = check[1], check[3], check[7], check[8]
+        inv_unit = 1.0 / unit
+        active, spheres = self._violated_rows(x0, unit, C, d, radii)
+        if spheres:
+            if active or len(spheres) > 1:
+                return None
+            slot, bound = spheres[0]
+            a, b = slot.start, slot.stop
+            step = SphereStep(factor, x0, C[a:b], d[a:b] * inv_unit, bound * inv_unit)
+            if step is None:
+                return None
+            x = step[0]
+        else:
+            # A primal active-set iteration: rows with a multiplier of the wrong sign leave the
+            # set, rows the step still violates join it.
+            for _ in range(MAX_ACTIVE_SET_ITERATIONS):
+                if not active:
+                    return None
+                keys = list(active)
+                values = [active[k] for k in keys]
+                step = EqualityStep(
+                    factor,
+                    x0,
+                    np.array([row for row, _, _ in values]),
+                    np.array([g for _, g, _ in values]),
+                )
+                if step is None:
+                    return None
+                x, nu = step
+                # An upper row's multiplier is −ν, a lower row's +ν; both must be ≥ 0.
+                wrong = [
+                    k for k, (_, _, side), v in zip(keys, values, nu.tolist()) if side * v > 0
+                ]
+                if wrong:
+                    for k in wrong:
+                        del active[k]
+                    continue
+                more, spheres = self._violated_rows(x, unit, C, d, radii)
+                more = {k: v for k, v in more.items() if k not in active}
+                if spheres:
+                    return None
+                if not more:
+                    break
+                active.update(more)
+            else:
+                return None
+        elapsed_us = (time.perf_counter() - start) * 1e6
+        return self._check(x * unit, elapsed_us, *check, strict=True, slack=ACTIVE_SET_SLACK)
+
+    def _violated_rows(self, x, unit, C, d, radii) -> tuple[dict, list]:
+        """The bounds the step x (program units) leaves, by any amount.
+
+        Returns ``(rows, spheres)``: ``rows`` maps a linear row (an interval row, a facet, a
+        joint of the box) to ``(a, g, side)`` — the row a (n,) and value g of ``a x = g`` on
+        the side it left (+1 above, −1 below); ``spheres`` lists the ``(slot, radius)`` of the
+        violated norm bounds.
+        """
+        # Any violation counts, however small: the slack is for the step found, not the guess.
+        inv_unit = 1.0 / unit
+        e = (C @ x) * unit + d
+        found = {}
+        spheres = []
+        for index, (slot, (bound, _)) in enumerate(zip(self._slots, radii)):
+            kind = slot.kind
+            if kind == "none":
+                continue
+            a, b = slot.start, slot.stop
+            if kind == "cone":
+                ek = e[a:b]
+                if math.sqrt(float(ek @ ek)) > bound:
+                    spheres.append((slot, bound))
+            elif kind == "interval":
+                lo, hi = bound
+                los = [lo] if slot.dim == 1 else lo.tolist()
+                his = [hi] if slot.dim == 1 else hi.tolist()
+                for i, (v, lo_i, hi_i) in enumerate(zip(e[a:b].tolist(), los, his)):
+                    if v > hi_i:
+                        found[index, i] = (C[a + i], (hi_i - d[a + i]) * inv_unit, 1.0)
+                    elif v < lo_i:
+                        found[index, i] = (C[a + i], (lo_i - d[a + i]) * inv_unit, -1.0)
+            else:
+                over = slot.facets @ e[a:b]
+                for j in np.flatnonzero(over > bound).tolist():
+                    facet = slot.facets[j]
+                    found[index, j] = (facet @ C[a:b], (bound - facet @ d[a:b]) * inv_unit, 1.0)
+        dq = x * unit
+        eye = self._eye
+        for j in np.flatnonzero(dq > self._hi).tolist():
+            found["box", j] = (eye[j], self._hi[j] * inv_unit, 1.0)
+        for j in np.flatnonzero(dq < self._lo).tolist():
+            found["box", j] = (eye[j], self._lo[j] * inv_unit, -1.0)
+        return found, spheres
 
     def _zero_step(self) -> np.ndarray:
         # A fresh array per hold: a report's step is read-only and shared.
@@ -463,19 +580,33 @@ class FixtureProgram:
         return tuple(culprits)
 
     def _check(
-        self, dq, solve_us, rows, radii, scale, unit, M, t, tt, C, d, *, strict: bool
+        self,
+        dq,
+        solve_us,
+        rows,
+        radii,
+        scale,
+        unit,
+        M,
+        t,
+        tt,
+        C,
+        d,
+        *,
+        strict: bool,
+        slack: float = 0.0,
     ) -> TickReport | None:
         """Checks a step against every bound and the objective (C, d: the stacked bounds).
 
-        ``tt`` is t·t. ``strict`` is for the unconstrained step: it must lie inside every bound
-        and the box with no tolerance (then it is the program's optimum), and None means "call
-        the solver". Otherwise the solver's step may miss by the tolerances, and a miss beyond
-        them holds.
+        ``tt`` is t·t. ``strict`` is for the steps found without the solver: the unconstrained
+        step must lie inside every bound and the box (then it is the program's optimum), an
+        active-set step within ``slack`` of them; None means "call the solver". Otherwise the
+        solver's step may miss by the tolerances, and a miss beyond them holds.
         """
         tol = self.safety.bound_tolerance
         # NaN fails the comparison, so a non-finite step is caught here too.
         outside = float(np.maximum(self._lo - dq, dq - self._hi).max())
-        if not outside <= (0.0 if strict else tol):
+        if not outside <= (slack if strict else tol):
             if strict:
                 return None
             return TickReport(
@@ -496,7 +627,7 @@ class FixtureProgram:
             for slot, (bound, slot_tol) in zip(self._slots, radii)
             if slot.kind != "none"
             and _bound_violation(slot, e[slot.start : slot.stop], bound)
-            > (0.0 if strict else slot_tol)
+            > (slack if strict else slot_tol)
         ]
         if violated and strict:
             return None
