@@ -91,7 +91,10 @@ def test_ticks_cover_every_scenario(bench):
         assert t["real_time_factor"] > 0 and 0 < t["controller_share"] <= 1
         assert t["ticks"] > 0 and t["simulated_s"] == pytest.approx(0.2)
         assert t["phases"] and sum(p["ticks"] for p in t["phases"].values()) == t["ticks"]
-        assert t["back_to_back_median_us"] > 0 and 0.0 <= t["solver_call_share"] <= 1.0
+        assert (
+            t["back_to_back_median_us"] > 0
+            and 0.0 <= t["solver_call_share"] <= t["bound_active_share"] <= 1.0
+        )
 
 
 def test_peers_ratio_and_violation(bench):

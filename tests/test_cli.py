@@ -33,7 +33,7 @@ def test_simulate_writes_metrics_log_and_plot(tmp_path, capsys):
     assert set(m) >= {"scenario", "trials", "ticks", "tick_time_us", "status_counts", "errors"}
     assert m["trials"] == 2 and m["ticks"] == 2 * 201
     assert set(m["tick_time_us"]) == {"median", "p99"}
-    assert 0.0 <= m["solver_call_share"] <= 1.0
+    assert 0.0 <= m["solver_call_share"] <= m["bound_active_share"] <= 1.0
     pivot = m["errors"]["pivot_error"]
     assert set(pivot) == {"mean", "std", "max", "unit"} and pivot["unit"] == "mm"
     assert pivot["max"] >= pivot["mean"] >= 0

@@ -357,7 +357,7 @@ def test_a_failing_solver_holds_on_its_ticks_and_the_robot_recovers(tmp_path, mo
     assert metrics["status_counts"] == {"solver_failed": 4}
     # Every tick (0 to 399; the run ends at the tick at 400) asked the solver, and says so.
     assert stubs[0].calls == len(log.t) - 1
-    assert metrics["solver_call_share"] == 1.0
+    assert metrics["solver_call_share"] == 1.0 and metrics["bound_active_share"] == 1.0
     for tick in failures:
         np.testing.assert_array_equal(_step(log, tick), 0.0)
     assert np.any(_step(log, 122) != 0) and np.any(_step(log, 251) != 0)

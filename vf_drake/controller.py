@@ -12,7 +12,14 @@ from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.safety import Status, TickReport
 
 #: Entries of the ``status`` output port, in order.
-STATUS_FIELDS = ("code", "residual", "tick_time_us", "solve_time_us", "solver_called")
+STATUS_FIELDS = (
+    "code",
+    "residual",
+    "tick_time_us",
+    "solve_time_us",
+    "solver_called",
+    "bound_active",
+)
 _NUM_STATUS = len(STATUS_FIELDS)
 #: Where the status state keeps the hold latch and the time of the last tick.
 _LATCH, _LAST_TICK = _NUM_STATUS, _NUM_STATUS + 1
@@ -57,11 +64,14 @@ class VirtualFixtureController(LeafSystem):
             the step interpolated across the period, q_d(t) = q + s Δq with s = (t − t_k)/h,
             and v_d = Δq/h — what a robot servo does with an incremental command. At the end of
             the period it reaches q + Δq; held, it is the latched position with v_d = 0.
-        status: [code, residual, tick_time_us, solve_time_us, solver_called], size 5;
+        status: [code, residual, tick_time_us, solve_time_us, solver_called, bound_active],
+            size 6;
             ``code`` is a :class:`~vf_drake.safety.Status`; ``tick_time_us`` is the controller's
             own work, from its inputs read to its state written (the upstream systems that the
             input ports evaluate on demand are not counted); ``solver_called`` is 1 when the
-            Drake solver ran, 0 when the objective's own minimiser satisfied every bound.
+            Drake solver ran, 0 when the objective's own minimiser or the active-set step
+            answered; ``bound_active`` is 1 unless the step is the objective's own minimiser
+            (a bound or the box binds, or the solver ran; :mod:`vf_drake.program`).
         fixture_errors: Each fixture's signed error (m or rad), size F, in
             ``problem.fixtures`` order; NaN for fixtures of inactive phases.
         goal_errors: The active phase's goal errors (m or rad), size G (padded with 0).
@@ -233,6 +243,7 @@ class VirtualFixtureController(LeafSystem):
         status[1] = report.residual
         status[3] = report.solve_time_us
         status[4] = float(report.solver_called)
+        status[5] = float(report.bound_active)
         status[2] = (time.perf_counter() - start) * 1e6
 
     def _Jump(self, q, now, reading) -> TickReport | None:

@@ -26,7 +26,7 @@ class TrialLog:
         q, v: Measured joint positions and velocities (rad or m, rad/s or m/s), (k, n).
         q_cmd: The commanded joint positions, (k, n).
         status: The controller's ``STATUS_FIELDS`` ([code, residual, tick_time_us,
-            solve_time_us, solver_called]), (k, 5).
+            solve_time_us, solver_called, bound_active]), (k, 6).
         fixture_errors: Each fixture's signed error (m or rad), (k, F).
         goal_errors: The active phase's goal errors, (k, G).
         user_input: The controller's user input, [ω; v] (rad/s, m/s), (k, 6).

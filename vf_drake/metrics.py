@@ -42,7 +42,9 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
         per_trial.append(series)
     status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)
     tick_us = np.concatenate([log.status[:, 2] for log in logs])
-    solver_called = np.concatenate([log.status[:, 4][log.status[:, 2] > 0] for log in logs])
+    ticked = [log.status[log.status[:, 2] > 0] for log in logs]
+    solver_called = np.concatenate([s[:, 4] for s in ticked])
+    bound_active = np.concatenate([s[:, 5] for s in ticked])
     tick_us = tick_us[tick_us > 0]
     counts = {}
     for code in np.unique(status):
@@ -57,8 +59,9 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
             "p99": _float(np.percentile(tick_us, 99)) if tick_us.size else None,
         },
         "status_counts": counts,
-        # Ticks on which a bound was active, so the Drake solver ran (else the objective's own
-        # minimiser satisfied every bound; vf_drake.program).
+        # Ticks whose step is not the objective's own minimiser (a bound or the box binds, or
+        # the solver ran), and ticks on which the Drake solver ran (vf_drake.program).
+        "bound_active_share": _float(np.mean(bound_active)) if bound_active.size else None,
         "solver_call_share": _float(np.mean(solver_called)) if solver_called.size else None,
         "errors": {},
         "values": {},
@@ -87,9 +90,12 @@ def FormatMetrics(metrics: dict) -> str:
         f"tick time: median {_fmt(metrics['tick_time_us']['median'])} µs, "
         f"p99 {_fmt(metrics['tick_time_us']['p99'])} µs",
     ]
-    share = metrics.get("solver_call_share")
-    if share is not None:
-        lines[-1] += f"; a bound was active (solver called) on {100 * share:.1f} % of ticks"
+    active, called = metrics.get("bound_active_share"), metrics.get("solver_call_share")
+    if active is not None and called is not None:
+        lines[-1] += (
+            f"; a bound was active on {100 * active:.1f} % of ticks, "
+            f"the solver called on {100 * called:.1f} %"
+        )
     for key, label in (
         ("tremor_attenuation_db", "tremor attenuation"),
         ("tremor_attenuation_angular_db", "angular tremor attenuation"),

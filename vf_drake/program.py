@@ -308,7 +308,7 @@ class FixtureProgram:
             report = None
             if info == 0:
                 elapsed_us = (time.perf_counter() - start) * 1e6
-                report = self._check(x * unit, elapsed_us, *check, strict=True)
+                report = self._check(x * unit, elapsed_us, *check, strict=True, bound_active=False)
                 if report is None:
                     report = self._active_set_step(factor, x, start, check)
             if report is not None:
@@ -332,6 +332,7 @@ class FixtureProgram:
                 f"solver error: {e}",
                 self._zero_step(),
                 solver_called=True,
+                bound_active=True,
             )
         solve_us = (time.perf_counter() - start) * 1e6
         outcome = self._result.get_solution_result()
@@ -345,6 +346,7 @@ class FixtureProgram:
                     self._zero_step(),
                     solve_time_us=solve_us,
                     solver_called=True,
+                    bound_active=True,
                 )
             return TickReport(
                 Status.SOLVER_FAILED,
@@ -353,6 +355,7 @@ class FixtureProgram:
                 self._zero_step(),
                 solve_time_us=solve_us,
                 solver_called=True,
+                bound_active=True,
             )
         dq = self._result.get_x_val() * unit
         return self._check(dq, solve_us, *check, strict=False)
@@ -595,12 +598,14 @@ class FixtureProgram:
         *,
         strict: bool,
         slack: float = 0.0,
+        bound_active: bool = True,
     ) -> TickReport | None:
         """Checks a step against every bound and the objective (C, d: the stacked bounds).
 
         ``tt`` is t·t. ``strict`` is for the steps found without the solver: the unconstrained
         step must lie inside every bound and the box (then it is the program's optimum), an
-        active-set step within ``slack`` of them; None means "call the solver". Otherwise the
+        active-set step within ``slack`` of them; None means "call the solver". ``bound_active``
+        goes into the report of a step that moves the robot. Otherwise the
         solver's step may miss by the tolerances, and a miss beyond them holds.
         """
         tol = self.safety.bound_tolerance
@@ -616,6 +621,7 @@ class FixtureProgram:
                 self._zero_step(),
                 solve_time_us=solve_us,
                 solver_called=True,
+                bound_active=True,
             )
         if outside > 0.0:
             # Within tolerance of the box, the step is projected onto it: the solver's slack
@@ -642,6 +648,7 @@ class FixtureProgram:
                 residual,
                 solve_us,
                 solver_called=True,
+                bound_active=True,
             )
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap.
         if residual > self.safety.max_residual_ratio * math.sqrt(tt) + 1e-3 * unit:
@@ -661,9 +668,19 @@ class FixtureProgram:
                 residual,
                 solve_us,
                 solver_called=True,
+                bound_active=True,
             )
         status = Status.RELAXED if scale > 1.0 else Status.OK
-        return TickReport(status, (), "", dq, residual, solve_us, solver_called=not strict)
+        return TickReport(
+            status,
+            (),
+            "",
+            dq,
+            residual,
+            solve_us,
+            solver_called=not strict,
+            bound_active=bound_active,
+        )
 
 
 def _trace_det3(G) -> tuple[float, float]:

@@ -124,7 +124,10 @@ class TickReport:
         solve_time_us: Wall time of computing the step (µs): the unconstrained minimiser's
             linear solve, and the solver call when one was made; 0 if neither ran.
         solver_called: True if the Drake solver ran this tick; False when the objective's own
-            minimiser already satisfied every bound (or the tick held before solving).
+            minimiser or the active-set step answered (or the tick held before solving).
+        bound_active: True if the step is not the objective's own minimiser: a bound or the
+            joint box binds (the active-set step answered), or the solver ran (while one binds,
+            or in the backoff after one did).
     """
 
     status: Status
@@ -134,6 +137,7 @@ class TickReport:
     residual: float = 0.0
     solve_time_us: float = 0.0
     solver_called: bool = False
+    bound_active: bool = False
 
     def __post_init__(self):
         self.dq.flags.writeable = False

@@ -49,7 +49,8 @@ def MeasureScenarioTicks(
     Returns:
         ``{name: {"median_us", "p99_us", "back_to_back_median_us", "real_time_factor",
         "simulated_s", "wall_s",
-        "ticks", "solve_median_us", "solver_call_share", "controller_share", "plant_mode", "holds",
+        "ticks", "solve_median_us", "bound_active_share", "solver_call_share", "controller_share",
+        "plant_mode", "holds",
         "phases": {phase: {"median_us", "p99_us", "ticks"}}}}``; a scenario that does not load
         or run gives ``{"error": msg}``.
     """
@@ -124,7 +125,8 @@ def _TickStats(run, scenario, warmup_ticks: int, build_and_run_wall: float) -> d
         "build_and_run_wall_s": build_and_run_wall,
         "ticks": overall["samples"],
         "solve_median_us": TimingStats(solve_us[keep])["median_us"],
-        # Ticks with an active bound, on which the Drake solver ran (vf_drake.program).
+        # Ticks whose step is not the objective's own minimiser, and those the solver ran on.
+        "bound_active_share": float(np.mean(log.status[keep, 5])),
         "solver_call_share": float(np.mean(log.status[keep, 4])),
         # Where the wall time goes: the controller's ticks against everything else.
         "controller_share": float(np.sum(tick_us[ran])) * 1e-6 / wall,
