@@ -14,7 +14,8 @@ flagged invalid), every tick of :meth:`VirtualFixtureProblem.Solve` must
   fixtures involved.
 
 The bounds are re-checked here from each fixture's own rows, independently of the program's
-checks. Every property runs with ``derandomize=True``: CI runs the same examples every time.
+checks. A step found without the solver (the objective's minimiser, the active-set step) must
+also be the solver's optimum: no worse an objective than Clarabel's answer. Every property runs with ``derandomize=True``: CI runs the same examples every time.
 Each test also checks that its examples reach both outcomes (moves and holds of several kinds),
 so that no property holds vacuously.
 """
@@ -576,3 +577,60 @@ def test_non_finite_or_absurd_robot_states_hold(mixed):
 
     property_()
     assert counts[Status.NON_FINITE] >= GARBAGE_EXAMPLES
+
+
+def _objective(robot, problem, fixtures, q, V, h, dq) -> float:
+    """Σ w ‖M Δq − t‖² + ‖W_q Δq‖², recomputed from each fixture's own rows."""
+    kinematics = robot.kinematics(q)
+    p_WC = kinematics["tip"].p_WF
+    total = float(np.sum((problem.joint_limits.regularization * dq) ** 2))
+    for f in fixtures:
+        kin = kinematics[f.frame.name]
+        V_F = V.copy()
+        V_F[3:] += np.cross(V[:3], kin.p_WF - p_WC)  # the same rigid motion at this frame
+        rows = f.compute_rows(kin, V_F, h)
+        residual = rows.objective_matrix @ dq - rows.objective_target
+        total += f.weight * float(residual @ residual)
+    return total
+
+
+STEP_EXAMPLES = 3000
+
+
+def test_a_step_found_without_the_solver_is_the_solvers_optimum(mixed):
+    """Where the objective's minimiser or the active-set step answers, the solver agrees.
+
+    Both are exact optima of the convex program (KKT); Clarabel's answer is the optimum to its
+    tolerances, so the step found without it is never worse, beyond those tolerances.
+    """
+    counts = Counter()
+
+    @_settings(STEP_EXAMPLES)
+    @given(ticks(mixed))
+    def property_(case):
+        q, fixtures, V, h, valid, relax = case
+        problem, result = _solve_and_check(mixed, case, Counter())
+        report = result.report
+        if not report.moves or report.solver_called:
+            return
+        solved = VirtualFixtureProblem(
+            mixed.plant,
+            fixtures,
+            joint_limits=mixed.limits,
+            command_frame=mixed.frames["tip"],
+            unconstrained_first=False,
+        )
+        reference = solved.Solve(q, V, h, relax=relax, input_valid=valid).report
+        counts["active set" if report.bound_active else "unconstrained"] += 1
+        if not reference.moves:
+            # The solver missed its own checks where the exact step did not (its tolerance).
+            counts["solver held"] += 1
+            return
+        ours = _objective(mixed, problem, fixtures, q, V, h, report.dq)
+        theirs = _objective(mixed, problem, fixtures, q, V, h, reference.dq)
+        assert ours <= theirs * (1 + 1e-6) + 1e-18, (ours, theirs, report.bound_active)
+
+    property_()
+    # Both kinds of step were met, the active-set step often.
+    assert counts["unconstrained"] > 0.05 * STEP_EXAMPLES, counts
+    assert counts["active set"] > 0.05 * STEP_EXAMPLES, counts

@@ -139,6 +139,7 @@ class VirtualFixtureController(LeafSystem):
         limits = self.problem.joint_limits
         self._joint_names = limits.names
         self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
+        self._jump_rate_list = self._jump_rate.tolist()
         self._report_state = self.DeclareAbstractState(
             AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
         )
@@ -252,20 +253,24 @@ class VirtualFixtureController(LeafSystem):
         ``reading`` holds the previous finite reading and its time; it is updated here.
         """
         n = self._n
-        if self.problem.safety.max_joint_jump_factor <= 0.0 or not math.isfinite(float(q.sum())):
+        # Python floats: seven joints are cheaper to compare one by one than as small arrays.
+        reading_q = q.tolist()
+        if self.problem.safety.max_joint_jump_factor <= 0.0 or not math.isfinite(sum(reading_q)):
             return None  # NaN and ±inf: the problem holds (NON_FINITE); the reading stays
         previous = reading.get_mutable_value()
-        moved = np.abs(q - previous[:n])
-        elapsed = max(now - previous[n], self.control_period)
-        checked = previous[n] >= 0.0
+        before = previous.tolist()
+        elapsed = max(now - before[n], self.control_period)
         previous[:n] = q
         previous[n] = now
-        if not checked:
+        if not before[n] >= 0.0:  # no reading yet
             return None
-        too_far = moved > self._jump_rate * elapsed
-        if not too_far.any():
+        if all(
+            abs(a - b) <= rate * elapsed
+            for a, b, rate in zip(reading_q, before, self._jump_rate_list)
+        ):
             return None
-        jumped = np.flatnonzero(too_far)
+        moved = np.abs(q - before[:n])
+        jumped = np.flatnonzero(moved > self._jump_rate * elapsed)
         worst = jumped[np.argmax(moved[jumped] / self.problem.joint_limits.rate[jumped])]
         names = [self._joint_names[i] for i in jumped]
         return TickReport(
@@ -341,5 +346,5 @@ class VirtualFixtureController(LeafSystem):
 def _flag(port, context, *, default: bool) -> bool:
     if not port.HasValue(context):
         return default
-    value = port.Eval(context)[0]
-    return bool(np.isfinite(value) and value >= 0.5)
+    value = float(port.Eval(context)[0])
+    return math.isfinite(value) and value >= 0.5
