@@ -103,6 +103,7 @@ def test_peers_ratio_and_violation(bench):
     _timed(ours)
     assert ours["max_violation"] <= 1e-6
     assert ours["holds"] == 0
+    assert 0.0 <= ours["solver_call_share"] <= 1.0
     assert "drake_diffik" in peers
     for peer in peers.values():
         assert {"median_us", "ratio", "max_violation"} <= set(peer)

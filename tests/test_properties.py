@@ -15,9 +15,10 @@ flagged invalid), every tick of :meth:`VirtualFixtureProblem.Solve` must
 
 The bounds are re-checked here from each fixture's own rows, independently of the program's
 checks. A step found without the solver (the objective's minimiser, the active-set step) must
-also be the solver's optimum: no worse an objective than Clarabel's answer. Every property runs with ``derandomize=True``: CI runs the same examples every time.
-Each test also checks that its examples reach both outcomes (moves and holds of several kinds),
-so that no property holds vacuously.
+also be the solver's optimum: no worse an objective than Clarabel's answer. Every property
+runs with ``derandomize=True``: CI runs the same examples every time. Each test also checks
+that its examples reach both outcomes (moves and holds of several kinds), so that no property
+holds vacuously.
 """
 
 import math

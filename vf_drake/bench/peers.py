@@ -8,8 +8,10 @@ method: the median and p99 of its tick (from the measured q to Δq: kinematics, 
 solve, checks) and the largest distance beyond ε the tip reaches.
 
 * ``vf_drake`` (``ours``): :class:`~vf_drake.problem.VirtualFixtureProblem` with the exact ball
-  (a Lorentz cone, Clarabel) and the user's input followed (``BallFixtures``);
-  ``ours_polyhedral`` is the same with the 32-facet ball mink gets.
+  (a Lorentz cone) and the user's input followed (``BallFixtures``), as a scenario runs it: the
+  objective's minimiser, then the active-set step (the ball held on its sphere), Clarabel when
+  neither is the optimum — ``solver_call_share`` says how often it was; ``ours_polyhedral`` is
+  the same with the 32-facet ball mink gets.
 * ``drake_diffik``: ``DoDifferentialInverseKinematics`` (its default OSQP) following the same
   velocity with the plant's position and velocity limits — it has no fixture, so the tip
   leaves the ball freely.
@@ -79,8 +81,9 @@ def MeasurePeers(
         ``{"ours": METHOD, "ours_polyhedral": METHOD, "peers": {name: METHOD + "ratio"},
         "skipped": {name: reason}, "problem": {...}}`` where METHOD is ``{"median_us",
         "p99_us", "max_violation" (m), "max_violation_ratio" (of ε),
-        "violation_ratio_by_direction", "holds", "ticks"}`` and ``ratio`` is ours' median over
-        the peer's.
+        "violation_ratio_by_direction", "holds", "ticks"}``, ours also with
+        ``"solver_call_share"`` (timed ticks on which Clarabel ran), and ``ratio`` is ours'
+        median over the peer's.
     """
     fixtures = BallFixtures(robot.frame, robot.p_WF0)
     tolerance = fixtures[0].tolerance
@@ -118,6 +121,9 @@ def MeasurePeers(
         )
     ours = results.pop("ours")
     ours_polyhedral = results.pop("ours_polyhedral")
+    for summary, name in ((ours, "ours"), (ours_polyhedral, "ours_polyhedral")):
+        calls = methods[name].solver_calls[-summary["ticks"] :]
+        summary["solver_call_share"] = float(np.mean(calls))
     for r in results.values():
         r["ratio"] = ours["median_us"] / r["median_us"]
     return {
@@ -194,11 +200,13 @@ class _OursStep:
         self.problem = VirtualFixtureProblem(
             robot.plant, fixtures, joint_limits=robot.joint_limits, command_frame=robot.frame
         )
+        self.solver_calls = []  # per tick, warm-up included
 
     def __call__(self, q, V):
         start = time.perf_counter()
         result = self.problem.Solve(q, V, PERIOD)
         elapsed = (time.perf_counter() - start) * 1e6
+        self.solver_calls.append(result.report.solver_called)
         return result.report.dq, elapsed, result.report.moves
 
 

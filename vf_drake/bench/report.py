@@ -21,8 +21,8 @@ MIN_PHASE_TICKS = 10
 
 _REPRESENTATION_LABELS = {"polyhedral": "poly", "paper_sphere": "n×m", "exact": "exact"}
 _PEER_LABELS = {
-    "ours": "vf_drake, exact ball (Clarabel)",
-    "ours_polyhedral": "vf_drake, polyhedral ball (Clarabel)",
+    "ours": "vf_drake, exact ball",
+    "ours_polyhedral": "vf_drake, polyhedral ball",
     "drake_diffik": "Drake DoDifferentialInverseKinematics (no ball)",
     "mink": "mink solve_ik (daqp), polyhedral ball",
 }
@@ -218,8 +218,11 @@ def _FormatPeers(results: dict) -> str:
     rows += list(results["peers"].items())
     for name, r in rows:
         ratio = "" if name.startswith("ours") else f"{r['ratio']:.2f}"
+        label = _PEER_LABELS.get(name, name)
+        if "solver_call_share" in r:
+            label += f" (Clarabel on {100 * r['solver_call_share']:.0f} % of ticks)"
         lines.append(
-            f"{_PEER_LABELS.get(name, name):<50} {_fmt(r['median_us']):>10} "
+            f"{label:<50} {_fmt(r['median_us']):>10} "
             f"{_fmt(r['p99_us']):>9} {ratio:>10} {_um(r['max_violation']):>12} "
             f"{100 * r['max_violation_ratio']:>6.1f}%"
         )
