@@ -103,3 +103,18 @@ def test_log_of_a_run_has_every_tick_in_order(tmp_path):
     (trial,) = LoadLogs(log)
     assert np.all(np.diff(trial.t) > 0)
     assert trial.meta["fixtures"] == ["pivot", "cone"]
+
+
+def test_jobs_runs_trials_in_processes_and_refuses_nonsense(tmp_path, capsys):
+    metrics = tmp_path / "m.json"
+    argv = ["simulate", "virtual_rcm", "--duration", "0.2", "--trials", "2", "--quiet"]
+    assert main([*argv, "--jobs", "2", "--metrics", str(metrics)]) == 0
+    assert json.loads(metrics.read_text())["trials"] == 2
+    for bad in ("0", "two"):
+        run = subprocess.run(
+            [sys.executable, "-m", "vf_drake.cli", *argv, "--jobs", bad],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert run.returncode == 2 and "--jobs: must be an integer ≥ 1" in run.stderr

@@ -41,6 +41,12 @@ def _parser():
     simulate.add_argument("--duration", type=float, help="simulated seconds per trial")
     simulate.add_argument("--trials", type=int, help="number of trials (seeds seed, seed+1, ...)")
     simulate.add_argument("--seed", type=int, help="random seed of the first trial")
+    simulate.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=1,
+        help="trials run at once, one process each (default 1; the same logs either way)",
+    )
     simulate.add_argument("--input", choices=INPUT_SOURCES, help="swap the input source")
     simulate.add_argument("--plant", choices=("kinematic", "dynamic"), help="the plant mode")
     simulate.add_argument("--control-period", type=float, help="control period (s)")
@@ -65,6 +71,16 @@ def _parser():
     bench.add_argument("--quick", action="store_true", help="few repetitions (for tests)")
     bench.set_defaults(run=_bench)
     return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1; got {value}")
+    return value
 
 
 def ScenarioPath(name: str) -> Path:
@@ -104,6 +120,7 @@ def _simulate(args) -> int:
             record=args.record,
             log_path=args.log,
             realtime_rate=1.0 if args.meshcat else 0.0,
+            jobs=args.jobs,
         )
     except VfDrakeError as e:  # found while building (a model, a frame, a fixture): name the file
         if str(path) in str(e) or scenario.source_path in str(e):

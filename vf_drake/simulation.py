@@ -1,16 +1,20 @@
 """Run a scenario's trials: build, simulate with progress, log every tick, score.
 
 An interrupted run (Ctrl-C, or an exception in the middle) still writes the log of every tick
-simulated so far before the interruption propagates.
+simulated so far before the interruption propagates. Trials can run in parallel, one process
+each (``jobs``): trial k's seed is seed + k either way, so the logs are the same.
 """
 
+import multiprocessing
 import sys
 import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pydrake.common import RandomGenerator
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 
 from vf_drake.diagram import BuildSimulation
@@ -29,7 +33,8 @@ class RunResult:
     Attributes:
         logs: One :class:`~vf_drake.logs.TrialLog` per trial.
         metrics: The metrics dict (the ``--metrics`` JSON).
-        simulations: The built :class:`~vf_drake.diagram.Simulation` of each trial.
+        simulations: The built :class:`~vf_drake.diagram.Simulation` of each trial; of the
+            first only when the trials ran in other processes (``jobs`` > 1).
         wall_time: Wall-clock seconds per trial.
     """
 
@@ -66,6 +71,7 @@ def RunScenario(
     log_path: str | None = None,
     progress: bool | None = None,
     realtime_rate: float = 0.0,
+    jobs: int = 1,
 ) -> RunResult:
     """Simulates the scenario's trials (trial k uses seed + k) and computes the metrics.
 
@@ -79,16 +85,33 @@ def RunScenario(
             longer than a few seconds of simulated time.
         realtime_rate: Pace the simulation (1.0 = real time) for watching; 0 = as fast as
             possible.
+        jobs: Trials simulated at once, each in its own process (``spawn``ed), for runs of
+            several trials; the logs are those of a serial run. Ignored (serial) with
+            ``meshcat``, ``record`` or ``realtime_rate``. Tick times measured while trials share
+            the cores are a loaded machine's.
+
+    Raises:
+        ValueError: ``jobs`` is not an integer ≥ 1.
     """
     trials = scenario.trials if trials is None else trials
     seed = scenario.seed if seed is None else seed
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"jobs must be an integer ≥ 1; got {jobs!r}")
+    parallel = jobs > 1 and trials > 1 and meshcat is None and not record and not realtime_rate
     total = trials * scenario.duration
     if progress is None:
         progress = sys.stderr.isatty() and total > 3.0
     bar = _progress_bar(total, scenario.name) if progress else None
     logs, simulations, wall = [], [], []
     try:
-        for k in range(trials):
+        if parallel:
+            # Built here first: a scenario that does not build fails before any process starts,
+            # and the metrics need its task and plant.
+            simulations.append(BuildSimulation(scenario, seed=seed, input_source=input_source))
+            _RunInProcesses(
+                scenario, seed, input_source, trials, min(jobs, trials), bar, logs, wall
+            )
+        for k in range(0 if parallel else trials):
             view = meshcat if k == 0 else None
             sim = BuildSimulation(scenario, meshcat=view, seed=seed + k, input_source=input_source)
             simulations.append(sim)
@@ -108,6 +131,60 @@ def RunScenario(
     kinematics = Kinematics(simulations[0].model.plant)
     metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics)
     return RunResult(logs, metrics, simulations, wall)
+
+
+def _RunInProcesses(scenario, seed, input_source, trials, jobs, bar, logs, wall) -> None:
+    """Runs the trials in ``jobs`` processes; appends logs and wall times in trial order.
+
+    On an interruption the logs of the trials already finished are in ``logs``.
+    """
+    # The scenario crosses as its own YAML (its pydrake schema types do not pickle).
+    text = yaml_dump_typed(scenario, schema=type(scenario))
+    source = getattr(scenario, "source_path", "")
+    done = {}
+    context = multiprocessing.get_context("spawn")
+    executor = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
+    try:
+        pending = {
+            executor.submit(_TrialInProcess, text, source, seed + k, input_source): k
+            for k in range(trials)
+        }
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                k = pending.pop(future)
+                log, seconds, failure = future.result()
+                done[k] = (log, seconds)
+                if failure:
+                    _Collect(done, logs, wall)
+                    raise RuntimeError(f"trial {k} (seed {seed + k}) failed: {failure}")
+                if bar is not None:
+                    bar.update(scenario.duration)
+    finally:
+        executor.shutdown(wait=False, cancel_futures=True)
+        if not logs:
+            _Collect(done, logs, wall)
+
+
+def _Collect(done, logs, wall) -> None:
+    for k in sorted(done):
+        logs.append(done[k][0])
+        wall.append(done[k][1])
+
+
+def _TrialInProcess(scenario_yaml: str, source_path: str, seed: int, input_source: str):
+    """One trial in a worker process: ``(log, wall seconds, failure message or "")``."""
+    from vf_drake.scenario import LoadScenarioText
+
+    scenario = LoadScenarioText(scenario_yaml)
+    scenario.source_path = source_path
+    sim = BuildSimulation(scenario, seed=seed, input_source=input_source)
+    start = time.perf_counter()
+    try:
+        log = _RunTrial(sim, scenario, seed, None, None, None, 0.0)
+    except _InterruptedError as e:  # the partial log, and what stopped it
+        return e.log, time.perf_counter() - start, f"{type(e.__cause__).__name__}: {e.__cause__}"
+    return log, time.perf_counter() - start, ""
 
 
 def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> TrialLog:
