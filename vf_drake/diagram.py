@@ -36,7 +36,7 @@ from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
 from vf_drake.kinematics import TaskFrame, joint_names
-from vf_drake.robot_systems import AddEncoderNoise, KinematicRobot, ServoFeedforward
+from vf_drake.robot_systems import AddEncoderNoise, AddServoFeedforward, KinematicRobot
 from vf_drake.scene import AddScene, InitialPositions
 from vf_drake.sequencer import Sequencer
 from vf_drake.tasks import MakeTask, TaskContext
@@ -266,15 +266,14 @@ def _AddRobot(builder, scenario, controller, n):
         controller.GetOutputPort("joint_state_command"),
         plant.get_desired_state_input_port(scene.robot),
     )
-    feedforward = builder.AddNamedSystem(
-        "servo_feedforward",
-        ServoFeedforward(plant, gravity=scenario.plant.gravity_compensation),
+    feedforward = AddServoFeedforward(
+        builder,
+        plant,
+        plant.get_state_output_port(),
+        controller.GetOutputPort("joint_state_command"),
+        gravity=scenario.plant.gravity_compensation,
     )
-    builder.Connect(plant.get_state_output_port(), feedforward.GetInputPort("state"))
-    builder.Connect(
-        controller.GetOutputPort("joint_state_command"), feedforward.GetInputPort("desired_state")
-    )
-    builder.Connect(feedforward.get_output_port(), plant.get_actuation_input_port())
+    builder.Connect(feedforward, plant.get_actuation_input_port())
     if joint_names(plant) != joint_names(controller.problem.plant):
         raise RuntimeError("the simulated and the controller's plants disagree on the joints")
     return plant.get_state_output_port(), scene_graph, plant

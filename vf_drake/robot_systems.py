@@ -3,6 +3,7 @@
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.multibody.tree import JointIndex
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Adder, MatrixGain, RandomSource
 
@@ -34,56 +35,58 @@ class KinematicRobot(LeafSystem):
         output.SetFromVector(self._command.Eval(context))
 
 
-class ServoFeedforward(LeafSystem):
-    """The servo's feedforward: cancel gravity and the joints' viscous damping.
+def AddServoFeedforward(
+    builder, plant, state_port, desired_state_port, *, gravity: bool = True, damping: bool = True
+):
+    """Adds the servo's feedforward: cancel gravity and the joints' viscous damping.
 
     u = B⁺ (−τ_g(q) + D v_d), with D the joints' damping coefficients and v_d the desired joint
     velocities — what a robot's drive adds to its PD loop so that it tracks a moving set-point
-    without a steady lag.
-
-    .. pydrake_system::
-
-        name: ServoFeedforward
-        input_ports:
-        - state
-        - desired_state
-        output_ports:
-        - actuation
+    without a steady lag. Built of Drake's own systems (``InverseDynamics`` in gravity
+    compensation mode, ``MatrixGain``, ``Adder``), so no Python runs in the simulation loop for
+    it: the Python system it replaces cost ~85 µs a step, as much as the plant's own step.
 
     Args:
-        plant: The simulated, finalized plant (its context is owned here for the calc).
+        builder: The DiagramBuilder.
+        plant: The simulated, finalized plant.
+        state_port: The plant's [q; v] output (for gravity).
+        desired_state_port: The servo set-point [q_d; v_d] (rad, m; rad/s, m/s), size 2n.
         gravity: Cancel gravity.
         damping: Cancel the joints' damping at the desired velocity.
+
+    Returns:
+        The actuation output port (N·m or N per actuator), to connect to the plant's
+        actuation input.
     """
-
-    def __init__(self, plant, *, gravity: bool = True, damping: bool = True):
-        super().__init__()
-        self._plant = plant
-        self._plant_context = plant.CreateDefaultContext()
-        self._B_pinv = plant.MakeActuationMatrixPseudoinverse().toarray()
-        nq, nv = plant.num_positions(), plant.num_velocities()
-        self._nq = nq
-        self._gravity = gravity
-        self._D = np.zeros(nv)
-        if damping:
-            for i in range(plant.num_joints()):
-                joint = plant.get_joint(JointIndex(i))
-                if joint.num_velocities():
-                    start = joint.velocity_start()
-                    self._D[start : start + joint.num_velocities()] = (
-                        joint.default_damping_vector()
-                    )
-        self._state = self.DeclareVectorInputPort("state", nq + nv)
-        self._desired = self.DeclareVectorInputPort("desired_state", nq + nv)
-        self.DeclareVectorOutputPort("actuation", plant.num_actuators(), self._CalcActuation)
-
-    def _CalcActuation(self, context, output: BasicVector):
-        tau = self._D * self._desired.Eval(context)[self._nq :]
-        if self._gravity:
-            q = self._state.Eval(context)[: self._nq]
-            self._plant.SetPositions(self._plant_context, q)
-            tau = tau - self._plant.CalcGravityGeneralizedForces(self._plant_context)
-        output.SetFromVector(self._B_pinv @ tau)
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    B_pinv = plant.MakeActuationMatrixPseudoinverse().toarray()
+    D = np.zeros(nv)
+    if damping:
+        for i in range(plant.num_joints()):
+            joint = plant.get_joint(JointIndex(i))
+            if joint.num_velocities():
+                start = joint.velocity_start()
+                D[start : start + joint.num_velocities()] = joint.default_damping_vector()
+    # B⁺ D v_d, read off the desired state [q_d; v_d].
+    damping_gain = np.hstack((np.zeros((B_pinv.shape[0], nq)), B_pinv * D))
+    damped = builder.AddNamedSystem("servo_feedforward.damping", MatrixGain(damping_gain))
+    builder.Connect(desired_state_port, damped.get_input_port())
+    if not gravity:
+        return damped.get_output_port()
+    # −τ_g(q): InverseDynamics' gravity compensation.
+    compensation = builder.AddNamedSystem(
+        "servo_feedforward.gravity",
+        InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation),
+    )
+    builder.Connect(state_port, compensation.get_input_port_estimated_state())
+    to_actuators = builder.AddNamedSystem("servo_feedforward.gravity_gain", MatrixGain(B_pinv))
+    builder.Connect(
+        compensation.get_output_port_generalized_force(), to_actuators.get_input_port()
+    )
+    total = builder.AddNamedSystem("servo_feedforward", Adder(2, B_pinv.shape[0]))
+    builder.Connect(damped.get_output_port(), total.get_input_port(0))
+    builder.Connect(to_actuators.get_output_port(), total.get_input_port(1))
+    return total.get_output_port()
 
 
 def AddEncoderNoise(builder, state_port, num_positions: int, std: float, period: float):

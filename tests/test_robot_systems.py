@@ -1,0 +1,57 @@
+"""The small systems around the simulated robot: the servo feedforward."""
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import JointIndex
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from vf_drake.cli import DIAGRAMS_DIR
+from vf_drake.robot_systems import AddServoFeedforward
+from vf_drake.scenario import LoadScenario
+from vf_drake.scene import AddScene
+
+
+def _damping(plant) -> np.ndarray:
+    D = np.zeros(plant.num_velocities())
+    for i in range(plant.num_joints()):
+        joint = plant.get_joint(JointIndex(i))
+        if joint.num_velocities():
+            D[joint.velocity_start()] = joint.default_damping_vector()[0]
+    return D
+
+
+@pytest.mark.parametrize("gravity", [True, False])
+@pytest.mark.parametrize("scenario", ["virtual_rcm", "path_following_serial_arm"])
+def test_the_feedforward_cancels_gravity_and_damping(scenario, gravity):
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 1e-3)
+    AddScene(plant, LoadScenario(DIAGRAMS_DIR / f"{scenario}.yaml"))
+    n = plant.num_positions()
+    rng = np.random.default_rng(2)
+    state = np.concatenate((0.3 * rng.standard_normal(n), rng.standard_normal(n)))
+    desired = np.concatenate((0.3 * rng.standard_normal(n), rng.standard_normal(n)))
+    state_source = builder.AddSystem(ConstantVectorSource(state))
+    desired_source = builder.AddSystem(ConstantVectorSource(desired))
+    out = AddServoFeedforward(
+        builder,
+        plant,
+        state_source.get_output_port(),
+        desired_source.get_output_port(),
+        gravity=gravity,
+    )
+    diagram = builder.Build()
+    u = out.Eval(out.get_system().GetMyContextFromRoot(diagram.CreateDefaultContext()))
+
+    # u = B⁺ (−τ_g(q) + D v_d), computed here from the plant directly.
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, state[:n])
+    tau = _damping(plant) * desired[n:]
+    if gravity:
+        tau = tau - plant.CalcGravityGeneralizedForces(context)
+    B_pinv = plant.MakeActuationMatrixPseudoinverse().toarray()
+    np.testing.assert_allclose(u, B_pinv @ tau, rtol=1e-12, atol=1e-12)
+    assert np.any(_damping(plant) > 0)  # the damping term is exercised
+    if gravity:
+        assert np.linalg.norm(plant.CalcGravityGeneralizedForces(context)) > 0.1
