@@ -20,9 +20,9 @@ STATUS_FIELDS = (
     "solver_called",
     "bound_active",
 )
-_NUM_STATUS = len(STATUS_FIELDS)
 #: Where the status state keeps the hold latch and the time of the last tick.
-_LATCH, _LAST_TICK = _NUM_STATUS, _NUM_STATUS + 1
+# The clock state: the hold latch and the time of the last tick (−1: none).
+_LATCH, _LAST_TICK = 0, 1
 
 
 class VirtualFixtureController(LeafSystem):
@@ -130,9 +130,10 @@ class VirtualFixtureController(LeafSystem):
 
         # command: [q_start; Δq] — the step of this period starts at q_start.
         self._command_state = self.DeclareDiscreteState(2 * n)
-        # status: STATUS_FIELDS, then the hold latch and the time of the last tick (−1: none).
-        self._status_state = self.DeclareDiscreteState(np.array([0.0] * _NUM_STATUS + [0.0, -1.0]))
-        self._errors_state = self.DeclareDiscreteState(max(num_fixtures, 1))
+        # status: STATUS_FIELDS; clock: the hold latch and the time of the last tick (−1: none).
+        self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS))
+        self._clock_state = self.DeclareDiscreteState(np.array([0.0, -1.0]))
+        self._errors_state = self.DeclareDiscreteState(num_fixtures)  # a problem has ≥ 1
         self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
         # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
         self._reading_state = self.DeclareDiscreteState(np.r_[np.zeros(n), -1.0])
@@ -153,13 +154,15 @@ class VirtualFixtureController(LeafSystem):
         self.DeclareVectorOutputPort(
             "joint_position_command", n, self._CalcPositionCommand, {self.xd_ticket()}
         )
-        self.DeclareVectorOutputPort(
-            "status", len(STATUS_FIELDS), self._CalcStatus, {self.xd_ticket()}
-        )
-        self.DeclareVectorOutputPort(
-            "fixture_errors", num_fixtures, self._CalcErrors, {self.xd_ticket()}
-        )
-        self.DeclareVectorOutputPort("goal_errors", num_goals, self._CalcGoals, {self.xd_ticket()})
+        # Outputs that are state are Drake's own copies: no Python runs for them.
+        self.DeclareStateOutputPort("status", self._status_state)
+        self.DeclareStateOutputPort("fixture_errors", self._errors_state)
+        if num_goals:
+            self.DeclareStateOutputPort("goal_errors", self._goals_state)
+        else:  # the state holds one placeholder entry; the port has none
+            self.DeclareVectorOutputPort(
+                "goal_errors", 0, self._CalcNoGoals, {self.nothing_ticket()}
+            )
         self.DeclareStateOutputPort("status_report", self._report_state)
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
@@ -193,13 +196,14 @@ class VirtualFixtureController(LeafSystem):
         discrete = state.get_mutable_discrete_state()
         command = discrete.get_mutable_vector(self._command_state).get_mutable_value()
         status = discrete.get_mutable_vector(self._status_state).get_mutable_value()
+        clock = discrete.get_mutable_vector(self._clock_state).get_mutable_value()
         now = context.get_time()
-        gap = now - status[_LAST_TICK]
+        gap = now - clock[_LAST_TICK]
         late = (
-            status[_LAST_TICK] >= 0.0
+            clock[_LAST_TICK] >= 0.0
             and gap > self.problem.safety.late_tick_factor * self.control_period
         )
-        status[_LAST_TICK] = now
+        clock[_LAST_TICK] = now
         jump = self._Jump(q, now, discrete.get_mutable_vector(self._reading_state))
         result = self.problem.Solve(
             q,
@@ -224,15 +228,15 @@ class VirtualFixtureController(LeafSystem):
         if report.moves:
             command[:n] = q
             command[n:] = report.dq
-            status[_LATCH] = 0.0
+            clock[_LATCH] = 0.0
         else:
-            if status[_LATCH] == 0.0:
+            if clock[_LATCH] == 0.0:
                 # Latch the hold where the robot is (or, if q is unreadable or a spike, where it
                 # was sent).
                 readable = jump is None and np.all(np.isfinite(q))
                 command[:n] = q if readable else command[:n] + command[n:]
             command[n:] = 0.0
-            status[_LATCH] = 1.0
+            clock[_LATCH] = 1.0
         discrete.get_mutable_vector(self._errors_state).SetFromVector(
             result.fixture_errors if result.fixture_errors.size else np.zeros(1)
         )
@@ -304,7 +308,7 @@ class VirtualFixtureController(LeafSystem):
         # q_d(t) = q_start + s Δq, s = (t + lead − t_k)/h in [0, 1], v_d = Δq/h until it ends.
         n = self._n
         command = context.get_discrete_state(self._command_state).value()
-        last = context.get_discrete_state(self._status_state).GetAtIndex(_LAST_TICK)
+        last = context.get_discrete_state(self._clock_state).GetAtIndex(_LAST_TICK)
         elapsed = context.get_time() + self.setpoint_lead - last if last >= 0.0 else 0.0
         # Exactly 1 at the period's end (float time would give 0.9999…: the target, not near it).
         s = (
@@ -319,16 +323,8 @@ class VirtualFixtureController(LeafSystem):
         else:
             value[n:] = 0.0
 
-    def _CalcStatus(self, context, output: BasicVector):
-        output.SetFromVector(context.get_discrete_state(self._status_state).value()[:_NUM_STATUS])
-
-    def _CalcErrors(self, context, output: BasicVector):
-        size = output.size()
-        output.SetFromVector(context.get_discrete_state(self._errors_state).value()[:size])
-
-    def _CalcGoals(self, context, output: BasicVector):
-        size = output.size()
-        output.SetFromVector(context.get_discrete_state(self._goals_state).value()[:size])
+    def _CalcNoGoals(self, context, output: BasicVector):
+        pass
 
     # ------------------------------------------------------------------- ports
 

@@ -111,19 +111,16 @@ class SimulatedSurgeon(LeafSystem):
         self._phase_port = self.DeclareVectorInputPort("phase", 1)
         # The hand is sampled at 1 kHz whatever the control period, so that a sensor's filter
         # sees the tremor (8–12 Hz) without aliasing; every output is one sample.
-        self._sample = self.DeclareDiscreteState(24)
+        # One state group per output, so that each output is the state itself (no Python).
+        self._twist, self._intent, self._tremor_now, self._tremor_rate = (
+            self.DeclareDiscreteState(6) for _ in range(4)
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._Sample)
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._Sample)
-        for i, name in enumerate(("twist", "intent", "tremor", "tremor_rate")):
-            self.DeclareVectorOutputPort(name, 6, self._SliceOutput(6 * i), {self.xd_ticket()})
-
-    def _SliceOutput(self, start: int):
-        def calc(context, output: BasicVector):
-            output.SetFromVector(
-                context.get_discrete_state(self._sample).value()[start : start + 6]
-            )
-
-        return calc
+        self.DeclareStateOutputPort("twist", self._twist)
+        self.DeclareStateOutputPort("intent", self._intent)
+        self.DeclareStateOutputPort("tremor", self._tremor_now)
+        self.DeclareStateOutputPort("tremor_rate", self._tremor_rate)
 
     def _phase(self, context) -> int:
         if not self._phase_port.HasValue(context):
@@ -148,15 +145,17 @@ class SimulatedSurgeon(LeafSystem):
             if length > 1e-12:
                 phase = 2.0 * math.pi * c.wobble_hz * t + self._wobble_phase
                 v = v + lateral * (c.wobble * speed * math.sin(phase) / length)
-        sample = discrete_state.get_mutable_vector(self._sample).get_mutable_value()
+        twist = discrete_state.get_mutable_vector(self._twist).get_mutable_value()
+        tremor = discrete_state.get_mutable_vector(self._tremor_now).get_mutable_value()
+        tremor_rate = discrete_state.get_mutable_vector(self._tremor_rate).get_mutable_value()
         rate_angular, rate = self._tremor_angular.rate(t), self._tremor.rate(t)
-        sample[0:3] = omega + rate_angular
-        sample[3:6] = v + self._drift.value(t) + rate
-        sample[6:12] = intent
-        sample[12:15] = self._tremor_angular.value(t)
-        sample[15:18] = self._tremor.value(t)
-        sample[18:21] = rate_angular
-        sample[21:24] = rate
+        twist[:3] = omega + rate_angular
+        twist[3:] = v + self._drift.value(t) + rate
+        discrete_state.get_mutable_vector(self._intent).SetFromVector(intent)
+        tremor[:3] = self._tremor_angular.value(t)
+        tremor[3:] = self._tremor.value(t)
+        tremor_rate[:3] = rate_angular
+        tremor_rate[3:] = rate
 
 
 class HandOnHandle(LeafSystem):
