@@ -40,7 +40,7 @@ def Targets(results: dict) -> dict:
         rcm.get("median_us"),
         RCM_TICK_LIMIT_US,
         "≤",
-        "virtual_rcm: two frames, exact bounds, in the simulation loop"
+        "virtual_rcm: pivot ball and cone on the tool tip, exact bounds, in the simulation loop"
         + (f" (back to back {warm:.0f} µs)" if warm else ""),
     )
 
