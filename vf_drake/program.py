@@ -326,36 +326,23 @@ class FixtureProgram:
         try:
             self._solver.Solve(self.prog, None, self._options, self._result)
         except RuntimeError as e:  # a solver that throws must not take the robot with it
-            return TickReport(
-                Status.SOLVER_FAILED,
-                (),
-                f"solver error: {e}",
-                self._zero_step(),
-                solver_called=True,
-                bound_active=True,
-            )
+            return self._SolverHold(Status.SOLVER_FAILED, (), f"solver error: {e}")
         solve_us = (time.perf_counter() - start) * 1e6
         outcome = self._result.get_solution_result()
         if outcome != SolutionResult.kSolutionFound:
             if outcome in _INFEASIBLE:
                 culprits = self._violated_at_zero(rows, radii)
-                return TickReport(
+                return self._SolverHold(
                     Status.INFEASIBLE,
                     culprits,
                     f"no step satisfies every bound; {list(culprits)} cannot be met from here",
-                    self._zero_step(),
-                    solve_time_us=solve_us,
-                    solver_called=True,
-                    bound_active=True,
+                    solve_us=solve_us,
                 )
-            return TickReport(
+            return self._SolverHold(
                 Status.SOLVER_FAILED,
                 (),
                 f"{self.solver_name} returned {outcome.name}",
-                self._zero_step(),
-                solve_time_us=solve_us,
-                solver_called=True,
-                bound_active=True,
+                solve_us=solve_us,
             )
         dq = self._result.get_x_val() * unit
         return self._check(dq, solve_us, *check, strict=False)
@@ -365,10 +352,10 @@ class FixtureProgram:
 
         Holds the violated linear rows at equality (rows whose multiplier has the wrong sign
         leave, rows the step still violates join, up to :data:`MAX_ACTIVE_SET_ITERATIONS`
-        times) or, when one norm bound alone is
-        violated, puts the bound's error on its sphere (:mod:`vf_drake.active_set`). Returns
-        the step's report if the multipliers have an active bound's sign and every bound and the
-        box hold (KKT: the program's optimum), else None — the solver decides.
+        times) or, when one norm bound alone is violated, puts the bound's error on its sphere
+        (:mod:`vf_drake.active_set`). Returns the step's report if the multipliers have an
+        active bound's sign and every bound and the box hold (KKT: the program's optimum), else
+        None — the solver decides.
         """
         radii, unit, C, d = check[1], check[3], check[7], check[8]
         inv_unit = 1.0 / unit
@@ -462,6 +449,21 @@ class FixtureProgram:
         for j in np.flatnonzero(dq < self._lo).tolist():
             found["box", j] = (eye[j], self._lo[j] * inv_unit, -1.0)
         return found, spheres
+
+    def _SolverHold(
+        self, status: Status, fixtures: tuple, message: str, *, residual=0.0, solve_us=0.0
+    ) -> TickReport:
+        """A hold decided once the solver ran: its call failed, or its step was refused."""
+        return TickReport(
+            status,
+            fixtures,
+            message,
+            self._zero_step(),
+            residual,
+            solve_us,
+            solver_called=True,
+            bound_active=True,
+        )
 
     def _zero_step(self) -> np.ndarray:
         # A fresh array per hold: a report's step is read-only and shared.
@@ -604,9 +606,9 @@ class FixtureProgram:
 
         ``tt`` is t·t. ``strict`` is for the steps found without the solver: the unconstrained
         step must lie inside every bound and the box (then it is the program's optimum), an
-        active-set step within ``slack`` of them; None means "call the solver". ``bound_active``
-        goes into the report of a step that moves the robot. Otherwise the
+        active-set step within ``slack`` of them; None means "call the solver". Otherwise the
         solver's step may miss by the tolerances, and a miss beyond them holds.
+        ``bound_active`` goes into the report of a step that moves the robot.
         """
         tol = self.safety.bound_tolerance
         # NaN fails the comparison, so a non-finite step is caught here too.
@@ -614,14 +616,11 @@ class FixtureProgram:
         if not outside <= (slack if strict else tol):
             if strict:
                 return None
-            return TickReport(
+            return self._SolverHold(
                 Status.SOLUTION_TOO_LARGE,
                 ("joint_limits",),
                 "the solver's step is not finite or leaves the joint position/rate box",
-                self._zero_step(),
-                solve_time_us=solve_us,
-                solver_called=True,
-                bound_active=True,
+                solve_us=solve_us,
             )
         if outside > 0.0:
             # Within tolerance of the box, the step is projected onto it: the solver's slack
@@ -640,15 +639,12 @@ class FixtureProgram:
         res = M @ dq - t
         residual = math.sqrt(float(res @ res))
         if violated:
-            return TickReport(
+            return self._SolverHold(
                 Status.BOUND_VIOLATED,
                 tuple(violated),
                 f"the solver's step violates the bounds of {violated} by more than {tol:g}",
-                self._zero_step(),
-                residual,
-                solve_us,
-                solver_called=True,
-                bound_active=True,
+                residual=residual,
+                solve_us=solve_us,
             )
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap.
         if residual > self.safety.max_residual_ratio * math.sqrt(tt) + 1e-3 * unit:
@@ -660,15 +656,12 @@ class FixtureProgram:
                     np.linalg.norm(sr[1].objective_matrix @ dq - sr[1].objective_target)
                 ),
             )[0]
-            return TickReport(
+            return self._SolverHold(
                 Status.RESIDUAL_TOO_LARGE,
                 (worst.fixture.name,),
                 f"objective residual {residual:.3g} exceeds what standing still gives",
-                self._zero_step(),
-                residual,
-                solve_us,
-                solver_called=True,
-                bound_active=True,
+                residual=residual,
+                solve_us=solve_us,
             )
         status = Status.RELAXED if scale > 1.0 else Status.OK
         return TickReport(

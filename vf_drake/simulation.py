@@ -156,20 +156,14 @@ def _RunInProcesses(scenario, seed, input_source, trials, jobs, bar, logs, wall)
                 log, seconds, failure = future.result()
                 done[k] = (log, seconds)
                 if failure:
-                    _Collect(done, logs, wall)
                     raise RuntimeError(f"trial {k} (seed {seed + k}) failed: {failure}")
                 if bar is not None:
                     bar.update(scenario.duration)
     finally:
         executor.shutdown(wait=False, cancel_futures=True)
-        if not logs:
-            _Collect(done, logs, wall)
-
-
-def _Collect(done, logs, wall) -> None:
-    for k in sorted(done):
-        logs.append(done[k][0])
-        wall.append(done[k][1])
+        for k in sorted(done):
+            logs.append(done[k][0])
+            wall.append(done[k][1])
 
 
 def _TrialInProcess(scenario_yaml: str, source_path: str, seed: int, input_source: str):
