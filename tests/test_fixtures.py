@@ -193,6 +193,18 @@ def test_bound_holds_after_one_tick_from_inside(arm, tip, tip_kinematics, case):
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_error_depends_on_the_kinematics_alone(tip, tip_kinematics, case):
+    # The problem reads a goal's error from its fixture's rows, whatever the input and period.
+    _, build, kw, _, outside, _ = case
+    fixture = build(tip, tip_kinematics, outside, **kw)
+    expected = fixture.error(tip_kinematics)
+    assert expected != 0.0
+    for V, period in zip(random_inputs(3), (1e-3, 0.01, 0.04, 1.0)):
+        rows = fixture.compute_rows(tip_kinematics, V, period)
+        assert rows.error == expected
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_error_never_grows_from_outside_and_is_absorbed(arm, tip, tip_kinematics, case):
     _, build, kw, _, outside, tolerance = case
     fixture = build(tip, tip_kinematics, outside, **kw)

@@ -8,9 +8,11 @@ import pytest
 from vf_drake import (
     FixtureError,
     FollowInput,
+    Goal,
     Line,
     MaintainDirection,
     MoveAlongLine,
+    Phase,
     RotateAroundLine,
     Status,
     StayOnPoint,
@@ -154,3 +156,26 @@ def test_the_measure_needs_a_bound(tip):
     with pytest.raises(FixtureError) as info:
         OnlyCloser("tip", name="x")
     assert str(info.value) == "fixture 'x': the measure must be a fixture with a bound"
+
+
+def test_goal_errors_are_the_measures_errors_in_or_out_of_the_program(arm, tip, tip_kinematics):
+    """A goal on one of its phase's fixtures reads that fixture's rows; any other goal measures
+    itself. Both report the measure's error at the measured q."""
+    k = tip_kinematics
+    in_program = OnlyCloser(_point_measure(tip, k))
+    outside = _direction_measure(tip, k)
+    phase = Phase(
+        "align",
+        [in_program, FollowInput("turn", tip, components="rotation")],
+        [Goal(in_program, 1e-4), Goal(outside, 0.01)],
+    )
+    problem = VirtualFixtureProblem(arm, phases=[phase])
+    q = Q0 + 0.01
+    result = problem.Solve(q, np.r_[0.1, 0, 0, 0, 0.004, 0], H)
+    assert result.report.status == Status.OK, result.report.message
+    at_q = problem.FrameKinematics(q, "tip")
+    np.testing.assert_allclose(
+        result.goal_errors, [in_program.error(at_q), outside.error(at_q)], rtol=1e-12
+    )
+    # Measured at q, not at the Q0 the fixtures were made at.
+    assert abs(result.goal_errors[0] - in_program.error(k)) > 1e-4

@@ -198,6 +198,11 @@ class VirtualFixtureProblem:
             [(name, self._evaluators[name]) for name in names] for names in self._phase_frames
         ]
         self._phase_fixtures = [[(f, f.frame.name) for f in p.fixtures] for p in self.phases]
+        # A goal whose measure is one of its phase's fixtures reads the error from that
+        # fixture's rows instead of computing them again (suturing's align substeps).
+        self._phase_goals = [
+            [(g.measure, _index_of(g.measure, p.fixtures)) for g in p.goals] for p in self.phases
+        ]
         self._no_errors = np.full(len(self.fixtures), np.nan)
         self._no_goals = np.zeros(self.max_goals)
         self._zero6 = np.zeros(6)
@@ -266,8 +271,11 @@ class VirtualFixtureProblem:
         errors = self._no_errors.copy()
         errors[self._phase_columns[phase]] = [r.error for r in rows]
         goals = self._no_goals.copy()
-        for i, g in enumerate(self.phases[phase].goals):
-            goals[i] = g.measure.error(kinematics[g.measure.frame.name])
+        for i, (measure, row) in enumerate(self._phase_goals[phase]):
+            if row is None:
+                goals[i] = measure.error(kinematics[measure.frame.name])
+            else:
+                goals[i] = rows[row].error
 
         report = self._input_check(user, user_ok, input_valid)
         if report is None:
@@ -311,6 +319,11 @@ class VirtualFixtureProblem:
 
     def fixture_names(self) -> list[str]:
         return [f.name for f in self.fixtures]
+
+
+def _index_of(fixture, fixtures) -> int | None:
+    """The position of ``fixture`` itself (not an equal one) in ``fixtures``, or None."""
+    return next((i for i, f in enumerate(fixtures) if f is fixture), None)
 
 
 def _unique_fixtures(phases) -> list[Fixture]:
