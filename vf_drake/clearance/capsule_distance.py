@@ -178,6 +178,22 @@ class PolytopeBatch:
         return PolytopeBatch(*(getattr(self, f.name)[index] for f in fields(self)))
 
 
+def _SegmentParameters(a, e, b, c, f):
+    """(s, t) in [0, 1] of the closest points p0 + s d1, q0 + t d2 of two segments of
+    non-zero length (Ericson, §5.1.9), broadcast; a = d1·d1, e = d2·d2, b = d1·d2, c = d1·r,
+    f = d2·r with r = p0 − q0. Parallel segments (zero denominator) start from s = 0."""
+    denom = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > 1e-12 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        t = (b * s + f) / e
+        s = np.where(
+            t < 0.0,
+            np.clip(-c / a, 0.0, 1.0),
+            np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s),
+        )
+    return s, np.clip(t, 0.0, 1.0)
+
+
 def ClosestSegmentSegment(p0, p1, q0, q1):
     """Closest points of segments [p0, p1] and [q0, q1] (Ericson, §5.1.9), broadcast.
 
@@ -196,16 +212,7 @@ def ClosestSegmentSegment(p0, p1, q0, q1):
     point2 = e <= _EPS
     safe_a = np.where(point1, 1.0, a)
     safe_e = np.where(point2, 1.0, e)
-    denom = a * e - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denom > 1e-12 * a * e, np.clip((b * f - c * e) / denom, 0, 1), 0.0)
-        t = (b * s + f) / safe_e
-        s = np.where(
-            t < 0.0,
-            np.clip(-c / safe_a, 0, 1),
-            np.where(t > 1.0, np.clip((b - c) / safe_a, 0, 1), s),
-        )
-        t = np.clip(t, 0.0, 1.0)
+    s, t = _SegmentParameters(safe_a, safe_e, b, c, f)
     # Degenerate segments (points).
     s = np.where(point2, np.clip(-c / safe_a, 0, 1), s)
     t = np.where(point2, 0.0, t)
@@ -304,18 +311,7 @@ def SegmentPolytopes(a: np.ndarray, b: np.ndarray, batch: PolytopeBatch) -> "Clo
         s = np.zeros_like(f)
         t = np.clip(f / Ee, 0.0, 1.0)
     else:
-        c = r @ d1
-        bb = d2 @ d1
-        denom = A * Ee - bb * bb
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(denom > 1e-12 * A * Ee, np.clip((bb * f - c * Ee) / denom, 0.0, 1.0), 0.0)
-        t = (bb * s + f) / Ee
-        s = np.where(
-            t < 0.0,
-            np.clip(-c / A, 0.0, 1.0),
-            np.where(t > 1.0, np.clip((bb - c) / A, 0.0, 1.0), s),
-        )
-        t = np.clip(t, 0.0, 1.0)
+        s, t = _SegmentParameters(A, Ee, d2 @ d1, r @ d1, f)
     x = a + s[..., None] * d1
     y = e0 + t[..., None] * d2
     gap = x - y

@@ -19,14 +19,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import choice, integer, non_negative, positive, task_frame
+from vf_drake.checks import positive, task_frame
 from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import MoveAlongLine, StayOnPoint
-from vf_drake.fixtures.base import REPRESENTATIONS
 from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
+from vf_drake.tasks.path_push import CheckPathSettings, CheckStartOnPath, PushVelocity
 
 
 def _default_vertices() -> list[list[float]]:
@@ -94,13 +94,8 @@ class PathFollowingTask:
             if len(v) != 2 or not all(math.isfinite(x) for x in v):
                 fail(f"task.vertices[{i}]", f"must be 2 finite numbers [x, y] (m); got {v!r}")
         positive(fail, "task.sample_spacing", self.sample_spacing, upper=0.1)
-        integer(fail, "task.degree", self.degree, 1, 7)
         positive(fail, "task.shaft_offset", self.shaft_offset, upper=1.0)
-        positive(fail, "task.tolerance", self.tolerance, upper=0.01)
-        choice(fail, "task.representation", self.representation, REPRESENTATIONS)
-        positive(fail, "task.push_speed", self.push_speed, upper=0.05)
-        non_negative(fail, "task.stop_distance", self.stop_distance, upper=0.1)
-        positive(fail, "task.end_threshold", self.end_threshold, upper=0.01)
+        CheckPathSettings(fail, self)
         positive(fail, "task.turn_window", self.turn_window, upper=0.1)
 
 
@@ -112,9 +107,6 @@ class PathFollowing(Task):
     """
 
     config_type = PathFollowingTask
-
-    #: The tip may start at most this far from C₁ (m).
-    MAX_START_DISTANCE = 0.002
 
     def __init__(self, config, context):
         super().__init__(config, context)
@@ -163,14 +155,9 @@ class PathFollowing(Task):
                 f"field 'task.shaft_offset': {self.config.shaft_offset:g} m, but the task frames "
                 f"'{self.tip.name}' and '{self.shaft.name}' are {apart:.4g} m apart"
             )
-        start = float(self.curve.distances(tip)[0])
-        if start > self.MAX_START_DISTANCE:
-            raise ScenarioError(
-                f"field 'task.vertices': the tool tip starts {start * 1e3:.3g} mm from the path "
-                f"(at most {self.MAX_START_DISTANCE * 1e3:g} mm); move the phantom or the "
-                f"vertices so that the path starts at the tip, "
-                f"{(np.round(tip, 4) + 0.0).tolist()} m in world"  # + 0.0: no -0.0
-            )
+        CheckStartOnPath(
+            self.curve, tip, field="task.vertices", fix="the phantom or the vertices", digits=4
+        )
 
     # ------------------------------------------------------------------ control
 
@@ -191,11 +178,11 @@ class PathFollowing(Task):
         # Push along the tangent at the tip's closest point, easing off before the end.
         if phase != 0:
             return np.zeros(6)
-        c = self._intent_line.closest(kinematics[self.tip.name].p_WF)
-        remaining = self.curve.length - float(self.curve.arc_length(c.parameter))
-        stop = self.config.stop_distance
-        scale = min(max(remaining / stop, 0.0), 1.0) if stop > 0 else float(remaining > 0)
-        return twist(0.0, self.config.push_speed * scale * c.tangent)
+        c = self.config
+        p_WT = kinematics[self.tip.name].p_WF
+        return twist(
+            0.0, PushVelocity(self._intent_line, self.curve, p_WT, c.push_speed, c.stop_distance)
+        )
 
     # ------------------------------------------------------------------ scoring
 

@@ -34,15 +34,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import choice, integer, non_negative, positive, task_frame
+from vf_drake.checks import non_negative, positive, task_frame
 from vf_drake.curves import CurveLine, PathCurve
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import FollowInput, MoveAlongLine, StayOnPoint
-from vf_drake.fixtures.base import REPRESENTATIONS
 from vf_drake.fixtures.keep_clear import KeepClear
 from vf_drake.geometry import cross3, perpendicular_basis
 from vf_drake.problem import Goal, Phase, TickContext
 from vf_drake.tasks.base import Series, Task, Visual
+from vf_drake.tasks.path_push import CheckPathSettings, CheckStartOnPath, PushVelocity
 
 #: Ticks (at most) whose queries are timed again for ``wall_query_us``.
 TIMED_TICKS = 400
@@ -106,12 +106,7 @@ class SinusPathTask:
         for name in ("path_prefix", "entry_frame"):
             if not getattr(self, name):
                 fail(f"task.{name}", "must name frames of the phantom")
-        integer(fail, "task.degree", self.degree, 1, 7)
-        positive(fail, "task.tolerance", self.tolerance, upper=0.01)
-        choice(fail, "task.representation", self.representation, REPRESENTATIONS)
-        positive(fail, "task.push_speed", self.push_speed, upper=0.05)
-        non_negative(fail, "task.stop_distance", self.stop_distance, upper=0.1)
-        positive(fail, "task.end_threshold", self.end_threshold, upper=0.01)
+        CheckPathSettings(fail, self)
         non_negative(fail, "task.aim_gain", self.aim_gain, upper=100.0)
         non_negative(fail, "task.sway_deg", self.sway_deg, upper=45.0)
         positive(fail, "task.sway_hz", self.sway_hz, upper=10.0)
@@ -138,9 +133,6 @@ class SinusPath(Task):
     """
 
     config_type = SinusPathTask
-
-    #: The tip may start at most this far from C (m).
-    MAX_START_DISTANCE = 0.002
 
     def __init__(self, config, context):
         super().__init__(config, context)
@@ -200,13 +192,7 @@ class SinusPath(Task):
 
     def _CheckStart(self, context) -> None:
         tip = context.kinematics(self.tip).p_WF
-        start = float(self.curve.distances(tip)[0])
-        if start > self.MAX_START_DISTANCE:
-            raise ScenarioError(
-                f"field 'task.path_prefix': the tool tip starts {start * 1e3:.3g} mm from the "
-                f"path (at most {self.MAX_START_DISTANCE * 1e3:g} mm); move the phantom so that "
-                f"the path starts at the tip, {(np.round(tip, 5) + 0.0).tolist()} m in world"
-            )
+        CheckStartOnPath(self.curve, tip, field="task.path_prefix", fix="the phantom", digits=5)
 
     # ------------------------------------------------------------------ control
 
@@ -230,11 +216,8 @@ class SinusPath(Task):
         k = kinematics[self.tip.name]
         v = np.zeros(3)
         if phase == 0:
-            c = self._intent_line.closest(k.p_WF)
-            remaining = self.curve.length - float(self.curve.arc_length(c.parameter))
-            stop = self.config.stop_distance
-            scale = min(max(remaining / stop, 0.0), 1.0) if stop > 0 else float(remaining > 0)
-            v = self.config.push_speed * scale * c.tangent
+            c = self.config
+            v = PushVelocity(self._intent_line, self.curve, k.p_WF, c.push_speed, c.stop_distance)
         axis = k.axis_W
         aim = k.p_WF - self.entry_W
         length = math.sqrt(float(aim @ aim))
