@@ -126,6 +126,8 @@ class _Slot:
             self.kind = "interval"
             self.lb = np.zeros(dim)
             self.ub = np.zeros(dim)
+            # The (lo, hi) of the last tick and the rows of it (read-only), for dim > 1.
+            self.interval = None
             self.bound = prog.AddLinearConstraint(
                 np.ones((dim, n)), -np.ones(dim), np.ones(dim), dq
             )
@@ -506,11 +508,16 @@ class FixtureProgram:
                 if approach and not lo <= d0 <= hi:
                     return (min(lo, d0), max(hi, d0)), RATCHET_FRACTION * tol
                 return (lo, hi), tol
-            lo = np.full(slot.dim, lo)
-            hi = np.full(slot.dim, hi)
-            if approach and (np.any(d < lo) or np.any(d > hi)):
-                return (np.minimum(lo, d), np.maximum(hi, d)), RATCHET_FRACTION * tol
-            return (lo, hi), tol
+            if slot.interval != (lo, hi):  # the fixture's interval changed: new rows
+                slot.interval = (lo, hi)
+                slot.lo_rows, slot.hi_rows = np.full(slot.dim, lo), np.full(slot.dim, hi)
+                slot.lo_rows.flags.writeable = slot.hi_rows.flags.writeable = False
+            if approach and (float(d.min()) < lo or float(d.max()) > hi):
+                return (
+                    (np.minimum(slot.lo_rows, d), np.maximum(slot.hi_rows, d)),
+                    RATCHET_FRACTION * tol,
+                )
+            return (slot.lo_rows, slot.hi_rows), tol
         radius = fixture.tolerance * scale
         if kind == "cone":
             current = math.sqrt(float(d @ d))
