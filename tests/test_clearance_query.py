@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from clearance_scene import WALL, MakeClearanceScene, SetQ
 from pydrake.geometry import (
     Capsule,
     CollisionFilterDeclaration,
@@ -14,6 +13,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from vf_drake.clearance.query import ClearanceQuery
 from vf_drake.errors import FixtureError
+
+from clearance_scene import WALL, MakeClearanceScene, SetQ
 
 #: A box, a sphere, a capsule and a half-space around the shaft, each ~1 mm from it at q = 0.
 OBSTACLES = (

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from clearance_scene import MakeClearanceScene
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import DiagramBuilder
 
@@ -13,6 +12,8 @@ from vf_drake.kinematics import TaskFrame
 from vf_drake.problem import Phase
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
+
+from clearance_scene import MakeClearanceScene
 
 
 class RecordingMeshcat:

@@ -26,18 +26,17 @@ from vf_drake.scenario import CheckScenario, LoadScenario, LoadScenarioText
 from vf_drake.simulation import RunScenario
 from vf_drake.tasks import MakeTask, TaskContext
 
+from scenario_tasks import STEADY_HAND_TOOL_TIP
+
 SCENARIOS = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
 V_INTENT = np.array([0.003, -0.002, 0.001])
 W_INTENT = np.array([0.0, 0.0, 0.2])
 
 # The tool tip follows the input freely; the hand has no aim error, wobble or drift, so its
 # deliberate twist is exactly the intent (tremor stays on).
-FREE_TASK = f"""
-name: free
-robot: {{model: package://vf_drake/steady_hand/steady_hand.sdf}}
-tool: {{model: package://vf_drake/tools/straight_tool.sdf, body: tool}}
-task_frames:
-  - {{name: tool_tip, frame: tool_tip}}
+FREE_TASK = (
+    STEADY_HAND_TOOL_TIP
+    + f"""name: free
 task: !FixtureListTask
   fixtures:
     - {{type: FollowInput, name: follow, frame: tool_tip}}
@@ -46,6 +45,7 @@ task: !FixtureListTask
 surgeon: {{aim_error: 0.0, wobble: 0.0, drift_speed: 0.0}}
 duration: 1.6
 """
+)
 
 
 def free_scenario():

@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-from clearance_scene import WALL, Box, MakeClearanceScene, SetQ
 from pydrake.math import RigidTransform
 
 from vf_drake import FixtureError, FollowInput, KeepClear, Status, TaskFrame, VirtualFixtureProblem
+
+from clearance_scene import WALL, Box, MakeClearanceScene, SetQ
 
 TIP = TaskFrame("tool_tip", "tool_tip")
 H = 1e-3  # control period (s)

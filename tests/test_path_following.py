@@ -7,13 +7,13 @@ import pytest
 
 from vf_drake import ScenarioError
 from vf_drake.cli import DIAGRAMS_DIR
-from vf_drake.diagram import MakeControlModel
 from vf_drake.kinematics import TaskFrameEvaluator
 from vf_drake.logs import TrialLog
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import Kinematics, RunScenario
-from vf_drake.tasks import MakeTask, TaskContext
-from vf_drake.tasks.path_following import PathFollowing, plot_loop_period_study
+from vf_drake.tasks.path_following import plot_loop_period_study
+
+from scenario_tasks import build_task
 
 EPS3 = 1e-4
 #: Long enough to take the first turn (16 mm along the path at 5 mm/s).
@@ -25,15 +25,9 @@ def _scenario(name="path_following", **overrides):
     return scenario
 
 
-def _task(scenario) -> tuple[PathFollowing, object]:
-    model = MakeControlModel(scenario)
-    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
-    return MakeTask(scenario.task, context), model
-
-
 @pytest.fixture(scope="module")
 def steady_hand():
-    return _task(_scenario())
+    return build_task(_scenario())
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +99,7 @@ def test_intent_pushes_along_the_tangent_and_eases_off_at_the_end(steady_hand):
 
 
 def test_serial_arm_starts_on_the_path_away_from_singularities():
-    task, model = _task(_scenario("path_following_serial_arm"))
+    task, model = build_task(_scenario("path_following_serial_arm"))
     context = model.plant.CreateDefaultContext()
     model.plant.SetPositions(context, model.q0)
     tip = TaskFrameEvaluator(model.plant, task.tip).Calc(context)
@@ -253,7 +247,7 @@ def _bad(**changes):
 )
 def test_bad_task_settings_are_explained(changes, message):
     with pytest.raises(ScenarioError) as info:
-        _task(_bad(**changes))
+        build_task(_bad(**changes))
     assert str(info.value) == message
 
 
@@ -274,7 +268,7 @@ def test_bad_config_values_name_the_field(tmp_path):
         path = tmp_path / "bad.yaml"
         path.write_text(text.replace(old, new))
         with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")):
-            _task(LoadScenario(path))
+            build_task(LoadScenario(path))
 
 
 def test_visuals_draw_c1_c2_the_plane_and_the_turns(steady_hand):

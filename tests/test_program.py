@@ -19,16 +19,13 @@ from vf_drake.fixtures import FixtureRows
 from vf_drake.program import SOLVERS
 
 from mixed_arm import Q0
+from tip_fixtures import line_along_x, point_at_tip
 
 H = 1e-3
 
 
-def _point(tip, k, **kw):
-    return StayOnPoint("pivot", tip, k.p_WF, **kw)
-
-
 def test_every_binding_names_its_fixture(arm, tip, tip_kinematics):
-    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [point_at_tip(tip, tip_kinematics)])
     prog = problem.programs[0].prog
     descriptions = [b.evaluator().get_description() for b in prog.GetAllCosts()]
     descriptions += [b.evaluator().get_description() for b in prog.GetAllConstraints()]
@@ -41,7 +38,7 @@ def test_program_is_built_once_and_only_updated(arm, tip, tip_kinematics):
     turn = FollowInput("turn", tip, components="rotation")
     # Every tick writes the program (the unconstrained first try would skip it).
     problem = VirtualFixtureProblem(
-        arm, [_point(tip, tip_kinematics), turn], unconstrained_first=False
+        arm, [point_at_tip(tip, tip_kinematics), turn], unconstrained_first=False
     )
     program = problem.programs[0]
     cone = program.prog.lorentz_cone_constraints()[0].evaluator()
@@ -58,7 +55,7 @@ def test_program_is_built_once_and_only_updated(arm, tip, tip_kinematics):
 
 
 def test_polyhedral_bounds_count_rows_like_the_paper(arm, tip, tip_kinematics):
-    fixture = _point(tip, tip_kinematics, representation="polyhedral", facets=(3, 3))
+    fixture = point_at_tip(tip, tip_kinematics, representation="polyhedral", facets=(3, 3))
     program = VirtualFixtureProblem(arm, [fixture]).programs[0]
     assert program.num_constraint_rows == 9
 
@@ -66,13 +63,13 @@ def test_polyhedral_bounds_count_rows_like_the_paper(arm, tip, tip_kinematics):
 def test_unknown_solver_lists_the_choices(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm)
     with pytest.raises(SolverError, match=r"unknown solver 'cplex'; valid choices: 'clarabel'"):
-        FixtureProgram([_point(tip, tip_kinematics)], limits, solver="cplex")
+        FixtureProgram([point_at_tip(tip, tip_kinematics)], limits, solver="cplex")
 
 
 def test_osqp_refuses_exact_cones(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm)
     with pytest.raises(SolverError, match=r"'osqp' cannot hold the exact .* \['pivot'\]"):
-        FixtureProgram([_point(tip, tip_kinematics)], limits, solver="osqp")
+        FixtureProgram([point_at_tip(tip, tip_kinematics)], limits, solver="osqp")
 
 
 @pytest.mark.parametrize("solver", ["osqp", "clarabel", "scs"])
@@ -94,8 +91,8 @@ def test_each_solver_holds_polyhedral_bounds_to_a_micrometre(arm, tip, tip_kinem
 
 def test_duplicate_fixture_names_are_refused(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm)
-    a = _point(tip, tip_kinematics)
-    b = _point(tip, tip_kinematics)
+    a = point_at_tip(tip, tip_kinematics)
+    b = point_at_tip(tip, tip_kinematics)
     with pytest.raises(SolverError, match=r"fixture names must be unique; repeated: \['pivot'\]"):
         FixtureProgram([a, b], limits)
 
@@ -108,7 +105,7 @@ def _rows(n, *, target=0.0, offset=0.0, bound=None):
 
 
 def test_non_finite_rows_hold_and_name_the_fixture(arm, tip, tip_kinematics):
-    program = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics)]).programs[0]
+    program = VirtualFixtureProblem(arm, [point_at_tip(tip, tip_kinematics)]).programs[0]
     report = program.Solve([_rows(7, target=np.nan)], Q0, H)
     assert report.status == Status.NON_FINITE
     assert report.fixtures == ("pivot",)
@@ -127,7 +124,7 @@ def test_conflicting_strict_bounds_are_infeasible_and_named(arm, tip, tip_kinema
 
 
 def test_rate_limits_bound_every_step(arm, tip, tip_kinematics):
-    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [point_at_tip(tip, tip_kinematics)])
     rate = problem.joint_limits.rate
     for seed in range(10):
         V = np.random.default_rng(seed).normal(size=6) * [1.5, 1.5, 1.5, 0.05, 0.05, 0.05]
@@ -141,14 +138,14 @@ def test_joint_outside_its_range_may_only_come_back(arm, tip, tip_kinematics):
     q[1] = limits.upper[1] + 0.01  # prismatic j2 beyond its upper limit
     lo, hi = limits.step_bounds(q, H)
     assert hi[1] == 0.0 and lo[1] < 0.0
-    problem = VirtualFixtureProblem(arm, [_point(tip, tip_kinematics, tolerance=1.0)])
+    problem = VirtualFixtureProblem(arm, [point_at_tip(tip, tip_kinematics, tolerance=1.0)])
     dq = problem.Solve(q, np.r_[0, 0, 0, 0, 0, 0.05], H).report.dq
     assert dq[1] <= 1e-12
 
 
 def test_scaled_program_solves_tiny_and_large_periods_alike(arm, tip, tip_kinematics):
     # Internal scaling (SPEED_SCALE) keeps the solver's tolerances meaningful for any period.
-    fixture = MoveAlongLine("line", tip, ([*tip_kinematics.p_WF], [1.0, 0.0, 0.0]))
+    fixture = line_along_x(tip, tip_kinematics)
     problem = VirtualFixtureProblem(arm, [fixture])
     for period in (1e-4, 1e-3, 0.04, 0.15):
         speed = 0.002

@@ -53,6 +53,7 @@ from vf_drake.polyhedra import facets_for
 from vf_drake.program import RATCHET_FRACTION
 
 from mixed_arm import make_mixed_arm
+from step_objective import objective
 
 
 def _settings(examples: int):
@@ -580,21 +581,6 @@ def test_non_finite_or_absurd_robot_states_hold(mixed):
     assert counts[Status.NON_FINITE] >= GARBAGE_EXAMPLES
 
 
-def _objective(robot, problem, fixtures, q, V, h, dq) -> float:
-    """Σ w ‖M Δq − t‖² + ‖W_q Δq‖², recomputed from each fixture's own rows."""
-    kinematics = robot.kinematics(q)
-    p_WC = kinematics["tip"].p_WF
-    total = float(np.sum((problem.joint_limits.regularization * dq) ** 2))
-    for f in fixtures:
-        kin = kinematics[f.frame.name]
-        V_F = V.copy()
-        V_F[3:] += np.cross(V[:3], kin.p_WF - p_WC)  # the same rigid motion at this frame
-        rows = f.compute_rows(kin, V_F, h)
-        residual = rows.objective_matrix @ dq - rows.objective_target
-        total += f.weight * float(residual @ residual)
-    return total
-
-
 STEP_EXAMPLES = 3000
 
 
@@ -627,8 +613,8 @@ def test_a_step_found_without_the_solver_is_the_solvers_optimum(mixed):
             # The solver missed its own checks where the exact step did not (its tolerance).
             counts["solver held"] += 1
             return
-        ours = _objective(mixed, problem, fixtures, q, V, h, report.dq)
-        theirs = _objective(mixed, problem, fixtures, q, V, h, reference.dq)
+        ours = objective(problem, q, V, h, report.dq)
+        theirs = objective(problem, q, V, h, reference.dq)
         assert ours <= theirs * (1 + 1e-6) + 1e-18, (ours, theirs, report.bound_active)
 
     property_()

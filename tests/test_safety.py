@@ -18,12 +18,9 @@ from vf_drake import (
 )
 
 from mixed_arm import Q0
+from tip_fixtures import line_along_x
 
 H = 1e-3
-
-
-def _line(tip, k, **kw):
-    return MoveAlongLine("line", tip, ([*k.p_WF], [1.0, 0.0, 0.0]), **kw)
 
 
 def _assert_holds(result, status, fixtures=None):
@@ -35,7 +32,7 @@ def _assert_holds(result, status, fixtures=None):
 
 
 def test_invalid_input_holds(arm, tip, tip_kinematics):
-    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     _assert_holds(
         problem.Solve(Q0, np.r_[0, 0, 0, 0.01, 0, 0], H, input_valid=False), Status.INPUT_INVALID
     )
@@ -43,19 +40,19 @@ def test_invalid_input_holds(arm, tip, tip_kinematics):
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_user_input_holds(arm, tip, tip_kinematics, bad):
-    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     _assert_holds(problem.Solve(Q0, np.r_[0, 0, 0, bad, 0, 0], H), Status.NON_FINITE)
 
 
 def test_non_finite_robot_state_holds(arm, tip, tip_kinematics):
-    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     q = Q0.copy()
     q[3] = np.nan
     _assert_holds(problem.Solve(q, np.zeros(6), H), Status.NON_FINITE)
 
 
 def test_huge_user_input_holds(arm, tip, tip_kinematics):
-    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     result = problem.Solve(Q0, np.r_[0, 0, 0, 1e30, 0, 0], H)
     _assert_holds(result, Status.INPUT_OUT_OF_RANGE)
     assert "limits are 0.1 m/s" in result.report.message
@@ -97,7 +94,7 @@ def test_strict_bound_forcing_unasked_motion_is_a_residual_hold(arm, tip, tip_ki
 
 
 def test_relax_is_explicit_and_widens_tolerances(arm, tip, tip_kinematics):
-    line = _line(tip, tip_kinematics, tolerance=1e-4, correction_speed=0.0)
+    line = line_along_x(tip, tip_kinematics, tolerance=1e-4, correction_speed=0.0)
     push = FollowInput("push", tip, components="translation")
     problem = VirtualFixtureProblem(arm, [line, push])
 
@@ -116,7 +113,7 @@ def test_relax_is_explicit_and_widens_tolerances(arm, tip, tip_kinematics):
 
 
 def test_loose_solver_tolerances_are_caught_as_bound_violations(arm, tip, tip_kinematics):
-    line = _line(tip, tip_kinematics, representation="polyhedral", tolerance=1e-5)
+    line = line_along_x(tip, tip_kinematics, representation="polyhedral", tolerance=1e-5)
     problem = VirtualFixtureProblem(
         arm,
         [line, FollowInput("push", tip)],
@@ -135,7 +132,7 @@ def test_loose_solver_tolerances_are_caught_as_bound_violations(arm, tip, tip_ki
 
 
 def test_solver_failure_holds(arm, tip, tip_kinematics):
-    line = _line(tip, tip_kinematics, representation="polyhedral")
+    line = line_along_x(tip, tip_kinematics, representation="polyhedral")
     problem = VirtualFixtureProblem(
         arm,
         [line, FollowInput("push", tip)],
@@ -149,7 +146,7 @@ def test_solver_failure_holds(arm, tip, tip_kinematics):
 
 
 def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
-    problem = VirtualFixtureProblem(arm, [_line(tip, tip_kinematics)])
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     _assert_holds(problem.Solve(Q0, np.zeros(6), H, phase=3), Status.INPUT_INVALID)
 
 

@@ -14,18 +14,18 @@ from vf_drake.inputs.surgeon import HandOnJoystick, HandOnMaster, SimulatedSurge
 from vf_drake.scenario import CheckScenario, LoadScenarioText
 from vf_drake.tasks import MakeTask, TaskContext
 
-LINE_TASK = """
-name: line
-robot: {model: package://vf_drake/steady_hand/steady_hand.sdf}
-tool: {model: package://vf_drake/tools/straight_tool.sdf, body: tool}
-task_frames:
-  - {name: tool_tip, frame: tool_tip}
+from scenario_tasks import STEADY_HAND_TOOL_TIP
+
+LINE_TASK = (
+    STEADY_HAND_TOOL_TIP
+    + """name: line
 task: !FixtureListTask
   fixtures:
     - {type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0]}
   velocity: [0.004, 0.0, 0.0]
   angular_velocity: [0.0, 0.0, 0.1]
 """
+)
 QUIET = dict(tremor_amplitude=0.0, tremor_angular_amplitude=0.0, drift_speed=0.0, wobble=0.0)
 
 

@@ -7,12 +7,10 @@ import pytest
 
 from vf_drake import FixtureError, FollowInput, ScenarioError, VirtualFixtureProblem
 from vf_drake.cli import DIAGRAMS_DIR
-from vf_drake.diagram import MakeControlModel
 from vf_drake.kinematics import FrameKinematics
 from vf_drake.logs import TrialLog
 from vf_drake.scenario import CheckScenario, LoadScenario
 from vf_drake.simulation import RunScenario
-from vf_drake.tasks import MakeTask, TaskContext
 from vf_drake.tasks.suturing import BITE, SUBSTEPS, Suturing, plot_suturing
 from vf_drake.tasks.suturing_geometry import (
     BiteGeometry,
@@ -20,6 +18,8 @@ from vf_drake.tasks.suturing_geometry import (
     rotation_taking,
     surface_crossings,
 )
+
+from scenario_tasks import build_task
 
 R = 0.030 / (0.75 * math.pi)  # the 3/8-circle 30 mm needle
 H = 0.001
@@ -35,15 +35,9 @@ def _scenario(name="suturing", **overrides):
     return scenario
 
 
-def _task(scenario):
-    model = MakeControlModel(scenario)
-    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
-    return MakeTask(scenario.task, context), model
-
-
 @pytest.fixture(scope="module")
 def built():
-    return _task(_scenario())
+    return build_task(_scenario())
 
 
 @pytest.fixture(scope="module")
@@ -265,7 +259,7 @@ def test_align_substeps_allow_only_motion_toward_the_target(task, built):
 def test_manual_mode_has_the_same_substeps_and_goals_but_no_bounds():
     scenario = _scenario("suturing_manual")
     assert scenario.task.manual
-    manual, _ = _task(scenario)
+    manual, _ = build_task(scenario)
     phases = manual.phases()
     assert [p.name for p in phases] == list(SUBSTEPS)
     for p in phases:
@@ -319,7 +313,7 @@ def test_an_unknown_entry_frame_names_the_field():
     scenario = _scenario()
     scenario.task.entry_frame = "nowhere"
     with pytest.raises(ScenarioError) as info:
-        _task(scenario)
+        build_task(scenario)
     assert str(info.value).startswith("field 'task.entry_frame': no body or frame named 'nowhere'")
 
 

@@ -11,15 +11,14 @@ from vf_drake.scenario import CheckScenario, LoadScenarioText
 from vf_drake.simulation import RunScenario
 from vf_drake.tremor import TremorAttenuation, accumulated_rotation, band_power, trial_attenuation
 
+from scenario_tasks import STEADY_HAND_TOOL_TIP
+
 FS = 1000.0
 
 # Push along a line (VF3) with the tool held vertical (VF2): one free direction, the line's.
-LINE_TASK = """
-name: line_with_fixtures
-robot: {model: package://vf_drake/steady_hand/steady_hand.sdf}
-tool: {model: package://vf_drake/tools/straight_tool.sdf, body: tool}
-task_frames:
-  - {name: tool_tip, frame: tool_tip}
+LINE_TASK = (
+    STEADY_HAND_TOOL_TIP
+    + """name: line_with_fixtures
 task: !FixtureListTask
   fixtures:
     - {type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0], tolerance: 1.0e-4}
@@ -29,6 +28,7 @@ task: !FixtureListTask
 duration: 3.0
 trials: 3
 """
+)
 
 
 def line_scenario():

@@ -1,6 +1,5 @@
 """The laparoscopic trocar task: the shaft through the port, the tip steered inside the body."""
 
-import dataclasses
 import math
 import re
 
@@ -8,24 +7,17 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load
 
-from vf_drake.diagram import MakeControlModel
 from vf_drake.errors import ScenarioError
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import Kinematics, RunScenario
-from vf_drake.tasks import MakeTask, TaskContext
+
+from scenario_tasks import brief_trial, build_task, held_still
 
 TROCAR = "diagrams/trocar.yaml"
 
 
-def build(scenario):
-    """The scenario's task on its controller plant (what BuildSimulation does first)."""
-    model = MakeControlModel(scenario)
-    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
-    return MakeTask(scenario.task, context), model
-
-
 def test_the_scenario_starts_through_the_skin_blocks_port():
-    task, model = build(LoadScenario(TROCAR))
+    task, model = build_task(LoadScenario(TROCAR))
     context = model.plant.CreateDefaultContext()
     port = model.plant.GetFrameByName("port").CalcPoseInWorld(context).translation()
     np.testing.assert_allclose(task.port_W, port, atol=1e-15)
@@ -42,7 +34,7 @@ def test_a_start_that_misses_the_port_is_refused_with_one_that_enters_it():
     scenario = LoadScenario(TROCAR)
     scenario.robot.initial_positions = {"joint_2": 0.7, "joint_4": -1.4, "joint_6": 1.0}
     with pytest.raises(ScenarioError) as raised:
-        build(scenario)
+        build_task(scenario)
     message = str(raised.value)
     assert message.startswith(
         "field 'robot.initial_positions': the tool does not start through the port (the port is "
@@ -53,7 +45,7 @@ def test_a_start_that_misses_the_port_is_refused_with_one_that_enters_it():
     )
     suggested = yaml_load(data=re.search(r"set it to (\{.*?\})", message).group(1))
     scenario.robot.initial_positions = {k: float(v) for k, v in suggested.items()}
-    task, _ = build(scenario)
+    task, _ = build_task(scenario)
     k0 = task.context.kinematics(task.tip)
     assert task.phases()[0].fixtures[0].error(k0) < 1e-6
 
@@ -70,11 +62,11 @@ def test_a_port_out_of_reach_is_named():
             "as_given"
         ),
     ):
-        build(scenario)
+        build_task(scenario)
 
 
 def test_the_intended_path_is_a_figure_eight_from_the_start():
-    task, _ = build(LoadScenario(TROCAR))
+    task, _ = build_task(LoadScenario(TROCAR))
     c = task.config
     point, _ = task.target(0.0)
     np.testing.assert_allclose(point, task.start_W, atol=1e-15)
@@ -95,7 +87,7 @@ def test_the_intended_path_is_a_figure_eight_from_the_start():
 
 
 def test_the_surgeon_aims_at_the_moving_target():
-    task, _ = build(LoadScenario(TROCAR))
+    task, _ = build_task(LoadScenario(TROCAR))
     k = task.context.kinematics(task.tip)
     k.p_WF = k.p_WF + [0.001, 0.0, 0.0]  # the tip 1 mm off the intended point
     twist = task.intent(0.0, {task.tip.name: k}, 0)
@@ -106,14 +98,8 @@ def test_the_surgeon_aims_at_the_moving_target():
 
 
 def test_metrics_come_from_the_joint_positions():
-    scenario = LoadScenario(TROCAR, duration=0.01)
-    result = RunScenario(scenario, trials=1, progress=False)
-    task = result.simulations[0].task
-    kinematics = Kinematics(result.simulations[0].model.plant)
-    log = result.logs[0]
-    q0 = result.simulations[0].model.q0
-    still = dataclasses.replace(log, q=np.tile(q0, (log.ticks, 1)))
-    m = task.metrics(still, kinematics)
+    task, kinematics, log, q0 = brief_trial(TROCAR)
+    m = task.metrics(held_still(log, q0), kinematics)
     np.testing.assert_allclose(m["port_error"].values, 0.0, atol=1e-4)  # mm
     np.testing.assert_allclose(m["insertion_depth"].values, 40.0, atol=1e-3)
     assert m["tip_path_length"].values[0] == pytest.approx(0.0, abs=1e-9)
@@ -123,9 +109,9 @@ def test_metrics_come_from_the_joint_positions():
         m["tip_path_error"].values, np.linalg.norm(intended - task.start_W, axis=1) * 1e3
     )
     # Turning joint 1 swings the whole tool sideways: the port leaves the axis by ≈ r·Δθ.
-    q = np.tile(q0, (log.ticks, 1))
-    q[:, 0] += 1e-3
-    m = task.metrics(dataclasses.replace(log, q=q), kinematics)
+    q = q0.copy()
+    q[0] += 1e-3
+    m = task.metrics(held_still(log, q), kinematics)
     k0 = task.context.kinematics(task.tip)
     radius = math.hypot(*k0.p_WF[:2])
     assert m["port_error"].values[0] == pytest.approx(radius * 1e-3 * 1e3, rel=0.01)

@@ -6,6 +6,7 @@ from vf_drake import FollowInput, JointLimits, StayOnPoint, VirtualFixtureProble
 from vf_drake.program import MAX_UNCONSTRAINED_BACKOFF
 
 from mixed_arm import Q0
+from step_objective import objective
 
 H = 1e-3
 EPSILON = 1e-4
@@ -16,17 +17,6 @@ def _problem(arm, tip, centre, *, nominal="correct", **kw):
     return VirtualFixtureProblem(
         arm, [ball, FollowInput("turn", tip, components="rotation")], **kw
     )
-
-
-def _objective(problem, q, V, dq):
-    """Σ ‖M Δq − t‖² + ‖W_q Δq‖² of the problem's objective at the step dq."""
-    kinematics = problem.FrameKinematics(q, "tip")
-    total = float(np.sum((problem.joint_limits.regularization * dq) ** 2))
-    for fixture in problem.fixtures:
-        rows = fixture.compute_rows(kinematics, V, H)
-        residual = rows.objective_matrix @ dq - rows.objective_target
-        total += fixture.weight * float(residual @ residual)
-    return total
 
 
 def test_with_no_bound_active_the_step_is_the_solvers_without_the_solver(arm, tip, tip_kinematics):
@@ -42,7 +32,7 @@ def test_with_no_bound_active_the_step_is_the_solvers_without_the_solver(arm, ti
         J = fast.FrameKinematics(q, "tip").J_WF
         # The same motion of the tool, to the solver's tolerance, and no worse an objective.
         np.testing.assert_allclose(J @ a.dq, J @ b.dq, atol=1e-9)
-        assert _objective(fast, q, V, a.dq) <= _objective(fast, q, V, b.dq) + 1e-15
+        assert objective(fast, q, V, H, a.dq) <= objective(fast, q, V, H, b.dq) + 1e-15
         q = q + a.dq
 
 
@@ -66,8 +56,8 @@ def test_an_active_ball_is_held_on_its_sphere_without_the_solver(arm, tip, tip_k
         # The solver's step to its tolerance (Clarabel's 1e-6 of the 10 µm unit: ~10 nm), and
         # no worse an objective.
         np.testing.assert_allclose(J @ report.dq, J @ reference.dq, rtol=0, atol=1e-8)
-        assert _objective(problem, q, out, report.dq) <= (
-            _objective(problem, q, out, reference.dq) + 1e-15
+        assert objective(problem, q, out, H, report.dq) <= (
+            objective(problem, q, out, H, reference.dq) + 1e-15
         )
         q = q + report.dq
         distances.append(np.linalg.norm(problem.FrameKinematics(q, "tip").p_WF - centre))

@@ -8,24 +8,17 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load
 
-from vf_drake.diagram import MakeControlModel
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import angle_between
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import Kinematics, RunScenario
-from vf_drake.tasks import MakeTask, TaskContext
 from vf_drake.tasks.virtual_rcm import start_positions_on_cone, sweep_revolutions
+
+from scenario_tasks import brief_trial, build_task, held_still
 
 STEADY_HAND = "diagrams/virtual_rcm.yaml"
 SERIAL_ARM = "diagrams/virtual_rcm_serial_arm.yaml"
 PAPER_D_A = np.array([0.0, -0.2, 1.0]) / math.hypot(0.2, 1.0)
-
-
-def build(scenario):
-    """The scenario's task on its controller plant (what BuildSimulation does first)."""
-    model = MakeControlModel(scenario)
-    context = TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon)
-    return MakeTask(scenario.task, context), model
 
 
 def short_run(path, *, mode="dynamic", duration=2.2, sweep_period=2.0, **overrides):
@@ -39,7 +32,7 @@ def short_run(path, *, mode="dynamic", duration=2.2, sweep_period=2.0, **overrid
 @pytest.mark.parametrize("path", [STEADY_HAND, SERIAL_ARM])
 def test_the_scenarios_are_the_papers_setup_and_start_on_the_cone(path):
     scenario = LoadScenario(path)
-    task, _ = build(scenario)
+    task, _ = build_task(scenario)
     # d_a = [0, −0.2, 1] for a shaft axis pointing away from the tip, γ = 15°, 0.1 mm, 0.2°.
     np.testing.assert_allclose(task.direction_W, -PAPER_D_A, atol=1e-15)
     assert task.angle == pytest.approx(math.radians(15.0))
@@ -55,7 +48,7 @@ def test_the_scenarios_are_the_papers_setup_and_start_on_the_cone(path):
 
 def test_the_steady_hand_pivot_is_10_mm_below_its_mechanical_rcm():
     scenario = LoadScenario(STEADY_HAND)
-    task, model = build(scenario)
+    task, model = build_task(scenario)
     plant = model.plant
     context = plant.CreateDefaultContext()  # q = 0: the robot's home
     p_rcm = plant.GetFrameByName("rcm").CalcPoseInWorld(context).translation()
@@ -66,7 +59,7 @@ def test_a_start_off_the_cone_is_refused_with_the_nearest_start_on_it():
     scenario = LoadScenario(STEADY_HAND)
     scenario.robot.initial_positions = {}  # q = 0: vertical, 3.69° off the cone
     with pytest.raises(ScenarioError) as raised:
-        build(scenario)
+        build_task(scenario)
     message = str(raised.value)
     prefix = (
         "field 'robot.initial_positions': the tool does not start on the virtual RCM "
@@ -79,7 +72,7 @@ def test_a_start_off_the_cone_is_refused_with_the_nearest_start_on_it():
     # The suggestion, pasted into the scenario, starts on the cone.
     suggested = yaml_load(data=re.search(r"set it to (\{.*?\})", message).group(1))
     scenario.robot.initial_positions = {k: float(v) for k, v in suggested.items()}
-    task, _ = build(scenario)
+    task, _ = build_task(scenario)
     assert task.config.start == "on_cone"
 
 
@@ -93,17 +86,17 @@ def test_an_unreachable_pivot_is_named_and_as_given_accepts_any_start():
             "as_given"
         ),
     ):
-        build(scenario)
+        build_task(scenario)
     scenario = LoadScenario(STEADY_HAND)
     scenario.robot.initial_positions = {}
     scenario.task.start = "as_given"
-    task, _ = build(scenario)
+    task, _ = build_task(scenario)
     assert task.config.start == "as_given"
 
 
 def test_start_positions_on_cone_solves_the_serial_arm_from_a_bent_seed():
     scenario = LoadScenario(SERIAL_ARM)
-    task, model = build(scenario)
+    task, model = build_task(scenario)
     seed = np.array([0.0, 0.7, 0.0, -1.4, 0.0, 1.0, 0.0])
     point = task.pivot_W + [0.02, -0.01, 0.0]
     q = start_positions_on_cone(model.plant, seed, task.tip, point, task.direction_W, 0.3)
@@ -115,7 +108,7 @@ def test_start_positions_on_cone_solves_the_serial_arm_from_a_bent_seed():
 
 
 def test_the_surgeon_sweeps_around_the_cone_without_rolling_the_tool():
-    task, _ = build(LoadScenario(STEADY_HAND))
+    task, _ = build_task(LoadScenario(STEADY_HAND))
     k = task.context.kinematics(task.tip)
     twist = task.intent(0.0, {task.tip.name: k}, 0)
     omega, d, axis = twist[:3], task.direction_W, k.axis_W
@@ -142,20 +135,14 @@ def test_sweep_revolutions_counts_net_turns_around_the_direction():
 
 
 def test_metrics_come_from_the_joint_positions():
-    scenario = LoadScenario(STEADY_HAND, duration=0.01)
-    result = RunScenario(scenario, trials=1, progress=False)
-    task = result.simulations[0].task
-    kinematics = Kinematics(result.simulations[0].model.plant)
-    log = result.logs[0]
-    q0 = result.simulations[0].model.q0
-    still = dataclasses.replace(log, q=np.tile(q0, (log.ticks, 1)))
-    metrics = task.metrics(still, kinematics)
+    task, kinematics, log, q0 = brief_trial(STEADY_HAND)
+    metrics = task.metrics(held_still(log, q0), kinematics)
     np.testing.assert_allclose(metrics["pivot_error"].values, 0.0, atol=1e-6)
     np.testing.assert_allclose(metrics["cone_angle_error"].values, 0.0, atol=1e-6)
     # Moving the stage 1 mm along x moves the tip 1 mm off P_t and leaves the axis alone.
-    q = np.tile(q0, (log.ticks, 1))
-    q[:, 0] += 1e-3
-    metrics = task.metrics(dataclasses.replace(log, q=q), kinematics)
+    q = q0.copy()
+    q[0] += 1e-3
+    metrics = task.metrics(held_still(log, q), kinematics)
     np.testing.assert_allclose(metrics["pivot_error"].values, 1.0, atol=1e-6)
     np.testing.assert_allclose(metrics["cone_angle_error"].values, 0.0, atol=1e-6)
     assert metrics["pivot_error"].unit == "mm"

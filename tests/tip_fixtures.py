@@ -1,0 +1,13 @@
+"""Fixtures placed where the tool tip starts, for the core tests on the mixed arm."""
+
+from vf_drake import MoveAlongLine, StayOnPoint
+
+
+def point_at_tip(tip, k, **kw):
+    """Returns a StayOnPoint 'pivot' on the tip frame, at the tip's position in ``k``."""
+    return StayOnPoint("pivot", tip, k.p_WF, **kw)
+
+
+def line_along_x(tip, k, **kw):
+    """Returns a MoveAlongLine 'line' on the tip frame, through the tip in ``k`` along world x."""
+    return MoveAlongLine("line", tip, ([*k.p_WF], [1.0, 0.0, 0.0]), **kw)
