@@ -3,6 +3,7 @@
 import numpy as np
 
 from vf_drake import FollowInput, JointLimits, StayOnPoint, VirtualFixtureProblem
+from vf_drake.fixtures.base import FixtureRows
 from vf_drake.program import MAX_UNCONSTRAINED_BACKOFF
 
 from mixed_arm import Q0
@@ -101,3 +102,33 @@ def test_without_regularisation_the_solver_decides(arm, tip, tip_kinematics):
     report = problem.Solve(Q0, np.array([0, 0, 0.1, 0.001, 0, 0]), H).report
     # Q = 2MᵀM is singular for a redundant arm: no Cholesky step, the solver picks the step.
     assert report.moves and report.solver_called
+
+
+class _BoundOnly(StayOnPoint):
+    """VF1's bound with no objective rows: nothing in the objective sees the step."""
+
+    def compute_rows(self, kinematics, V_desired, period):
+        rows = super().compute_rows(kinematics, V_desired, period)
+        return FixtureRows(
+            np.zeros((0, len(Q0))), np.zeros(0), rows.bound_matrix, rows.bound_offset, rows.error
+        )
+
+
+def test_a_non_finite_step_from_lapack_is_never_taken(arm, tip, tip_kinematics, monkeypatch):
+    """Were the Cholesky solve to return NaN with success, no bound and no objective row would
+    notice (NaN fails every comparison); the step's own norm does, and the solver decides."""
+    import vf_drake.program as program
+
+    real = program.dposv
+
+    def nan_step(Q, b):
+        factor, x, info = real(Q, b)
+        return factor, np.full_like(x, np.nan), info
+
+    monkeypatch.setattr(program, "dposv", nan_step)
+    problem = VirtualFixtureProblem(
+        arm, [_BoundOnly("ball", tip, tip_kinematics.p_WF, tolerance=EPSILON)]
+    )
+    report = problem.Solve(Q0, np.zeros(6), H).report
+    assert report.solver_called
+    assert np.all(np.isfinite(report.dq))

@@ -309,10 +309,13 @@ class FixtureProgram:
             factor, x, info = dposv(Q, minus_b)
             report = None
             if info == 0:
-                elapsed_us = (time.perf_counter() - start) * 1e6
-                report = self._check(x * unit, elapsed_us, *check, strict=True, bound_active=False)
-                if report is None:
-                    report = self._active_set_step(factor, x, start, check)
+                dq = x * unit
+                violated = self._violated_rows(dq, C, d, radii, inv_unit, slack=0.0)
+                if violated[0] or violated[1]:
+                    report = self._active_set_step(factor, x, start, check, violated)
+                else:  # inside every bound and the box: the objective's own minimiser
+                    elapsed_us = (time.perf_counter() - start) * 1e6
+                    report = self._finish(dq, elapsed_us, check, strict=True, bound_active=False)
             if report is not None:
                 self._unconstrained_backoff = 0
                 return report
@@ -333,7 +336,7 @@ class FixtureProgram:
         outcome = self._result.get_solution_result()
         if outcome != SolutionResult.kSolutionFound:
             if outcome in _INFEASIBLE:
-                culprits = self._violated_at_zero(rows, radii)
+                culprits = self._violated_at_zero(C, d, radii, inv_unit)
                 return self._SolverHold(
                     Status.INFEASIBLE,
                     culprits,
@@ -347,21 +350,22 @@ class FixtureProgram:
                 solve_us=solve_us,
             )
         dq = self._result.get_x_val() * unit
-        return self._check(dq, solve_us, *check, strict=False)
+        return self._check(dq, solve_us, check)
 
-    def _active_set_step(self, factor, x0, start, check) -> TickReport | None:
+    def _active_set_step(self, factor, x0, start, check, violated) -> TickReport | None:
         """The optimum when the bounds x₀ violates are the active ones (module docstring).
 
-        Holds the violated linear rows at equality (rows whose multiplier has the wrong sign
-        leave, rows the step still violates join, up to :data:`MAX_ACTIVE_SET_ITERATIONS`
-        times) or, when one norm bound alone is violated, puts the bound's error on its sphere
-        (:mod:`vf_drake.active_set`). Returns the step's report if the multipliers have an
-        active bound's sign and every bound and the box hold (KKT: the program's optimum), else
-        None — the solver decides.
+        ``violated`` is :meth:`_violated_rows` of x₀. Holds the violated linear rows at equality
+        (rows whose multiplier has the wrong sign leave, rows the step still violates join, up
+        to :data:`MAX_ACTIVE_SET_ITERATIONS` times) or, when one norm bound alone is violated,
+        puts the bound's error on its sphere (:mod:`vf_drake.active_set`). Returns the step's
+        report if the multipliers have an active bound's sign and every bound and the box hold
+        within :data:`ACTIVE_SET_SLACK` (KKT: the program's optimum), else None — the solver
+        decides.
         """
         radii, unit, C, d = check[1], check[3], check[7], check[8]
         inv_unit = 1.0 / unit
-        active, spheres = self._violated_rows(x0, unit, C, d, radii)
+        active, spheres = violated
         if spheres:
             if active or len(spheres) > 1:
                 return None
@@ -370,87 +374,106 @@ class FixtureProgram:
             step = SphereStep(factor, x0, C[a:b], d[a:b] * inv_unit, bound * inv_unit)
             if step is None:
                 return None
-            x = step[0]
-        else:
-            # A primal active-set iteration: rows with a multiplier of the wrong sign leave the
-            # set, rows the step still violates join it.
-            for _ in range(MAX_ACTIVE_SET_ITERATIONS):
-                if not active:
-                    return None
-                keys = list(active)
-                values = [active[k] for k in keys]
-                step = EqualityStep(
-                    factor,
-                    x0,
-                    np.array([row for row, _, _ in values]),
-                    np.array([g for _, g, _ in values]),
-                )
-                if step is None:
-                    return None
-                x, nu = step
-                # An upper row's multiplier is −ν, a lower row's +ν; both must be ≥ 0.
-                wrong = [
-                    k for k, (_, _, side), v in zip(keys, values, nu.tolist()) if side * v > 0
-                ]
-                if wrong:
-                    for k in wrong:
-                        del active[k]
-                    continue
-                more, spheres = self._violated_rows(x, unit, C, d, radii)
-                more = {k: v for k, v in more.items() if k not in active}
-                if spheres:
-                    return None
-                if not more:
-                    break
-                active.update(more)
-            else:
+            dq = step[0] * unit
+            left = self._violated_rows(dq, C, d, radii, inv_unit, slack=ACTIVE_SET_SLACK)
+            return None if left[0] or left[1] else self._accept(dq, start, check)
+        # A primal active-set iteration: rows with a multiplier of the wrong sign leave the set,
+        # rows the step still violates join it.
+        for _ in range(MAX_ACTIVE_SET_ITERATIONS):
+            if not active:
                 return None
+            keys = list(active)
+            values = [active[k] for k in keys]
+            step = EqualityStep(
+                factor,
+                x0,
+                np.array([row for row, _, _ in values]),
+                np.array([g for _, g, _ in values]),
+            )
+            if step is None:
+                return None
+            x, nu = step
+            # An upper row's multiplier is −ν, a lower row's +ν; both must be ≥ 0.
+            wrong = [k for k, (_, _, side), v in zip(keys, values, nu.tolist()) if side * v > 0]
+            if wrong:
+                for k in wrong:
+                    del active[k]
+                continue
+            dq = x * unit
+            more, spheres = self._violated_rows(dq, C, d, radii, inv_unit, slack=ACTIVE_SET_SLACK)
+            if not more and not spheres:
+                return self._accept(dq, start, check)
+            more = {k: v for k, v in more.items() if k not in active}
+            if spheres or not more:
+                return None  # a ball left, or a row held at equality is not (rounding)
+            active.update(more)
+        return None
+
+    def _accept(self, dq, start, check) -> TickReport | None:
+        """The report of an active-set step dq (SI) that holds every bound and the box within
+        :data:`ACTIVE_SET_SLACK`, or None if it fails the residual check."""
+        # Onto the box: within the slack of a limit, the step must not creep past it.
+        np.clip(dq, self._lo, self._hi, out=dq)
         elapsed_us = (time.perf_counter() - start) * 1e6
-        return self._check(x * unit, elapsed_us, *check, strict=True, slack=ACTIVE_SET_SLACK)
+        return self._finish(dq, elapsed_us, check, strict=True, bound_active=True)
 
-    def _violated_rows(self, x, unit, C, d, radii) -> tuple[dict, list]:
-        """The bounds the step x (program units) leaves, by any amount.
+    def _violated_rows(self, dq, C, d, radii, inv_unit, *, slack=None) -> tuple[dict, list]:
+        """The bounds and joint-box rows the step dq (SI, shape (n,)) leaves by more than a slack.
 
-        Returns ``(rows, spheres)``: ``rows`` maps a linear row (an interval row, a facet, a
-        joint of the box) to ``(a, g, side)`` — the row a (n,) and value g of ``a x = g`` on
-        the side it left (+1 above, −1 below); ``spheres`` lists the ``(slot, radius)`` of the
-        violated norm bounds.
+        ``slack`` (m or rad) applies to every bound and the box; None means each bound's own
+        tolerance (``radii``) and ``bound_tolerance`` for the box — what a solver's step may
+        miss by. Returns ``(rows, spheres)``: ``rows`` maps a linear row (an interval row, a
+        facet, a joint of the box) to ``(a, g, side)`` — the row a (n,) and value g of
+        ``a x = g`` in the program's units (x = Δq · ``inv_unit``), on the side it left (+1
+        above, −1 below); ``spheres`` lists the ``(slot, radius)`` of the violated norm bounds.
+        A non-finite step leaves nothing here: :meth:`_finish` refuses it.
         """
-        # Any violation counts, however small: the slack is for the step found, not the guess.
-        inv_unit = 1.0 / unit
-        e = (C @ x) * unit + d
+        e = C @ dq + d
+        values = e.tolist()  # Python floats: a few rows are cheaper one by one than as arrays
         found = {}
         spheres = []
-        for index, (slot, (bound, _)) in enumerate(zip(self._slots, radii)):
+        for index, (slot, (bound, tolerance)) in enumerate(zip(self._slots, radii)):
             kind = slot.kind
             if kind == "none":
                 continue
+            s = tolerance if slack is None else slack
             a, b = slot.start, slot.stop
             if kind == "cone":
-                ek = e[a:b]
-                if math.sqrt(float(ek @ ek)) > bound:
+                if math.hypot(*values[a:b]) > bound + s:
                     spheres.append((slot, bound))
             elif kind == "interval":
                 lo, hi = bound
-                los = [lo] if slot.dim == 1 else lo.tolist()
-                his = [hi] if slot.dim == 1 else hi.tolist()
-                for i, (v, lo_i, hi_i) in enumerate(zip(e[a:b].tolist(), los, his)):
-                    if v > hi_i:
+                if slot.dim == 1:
+                    rows = ((0, values[a], lo, hi),)
+                else:
+                    rows = zip(range(slot.dim), values[a:b], lo.tolist(), hi.tolist())
+                for i, v, lo_i, hi_i in rows:
+                    if v > hi_i + s:
                         found[index, i] = (C[a + i], (hi_i - d[a + i]) * inv_unit, 1.0)
-                    elif v < lo_i:
+                    elif v < lo_i - s:
                         found[index, i] = (C[a + i], (lo_i - d[a + i]) * inv_unit, -1.0)
             else:
                 over = slot.facets @ e[a:b]
-                for j in np.flatnonzero(over > bound).tolist():
+                for j in np.flatnonzero(over > bound + s).tolist():
                     facet = slot.facets[j]
                     found[index, j] = (facet @ C[a:b], (bound - facet @ d[a:b]) * inv_unit, 1.0)
-        dq = x * unit
-        eye = self._eye
-        for j in np.flatnonzero(dq > self._hi).tolist():
-            found["box", j] = (eye[j], self._hi[j] * inv_unit, 1.0)
-        for j in np.flatnonzero(dq < self._lo).tolist():
-            found["box", j] = (eye[j], self._lo[j] * inv_unit, -1.0)
+        s = self.safety.bound_tolerance if slack is None else slack
+        lo, hi = self._lo, self._hi
+        if float(np.maximum(lo - dq, dq - hi).max()) > s:  # the rows only when one is out
+            eye = self._eye
+            for j in np.flatnonzero(dq > hi + s).tolist():
+                found["box", j] = (eye[j], hi[j] * inv_unit, 1.0)
+            for j in np.flatnonzero(dq < lo - s).tolist():
+                found["box", j] = (eye[j], lo[j] * inv_unit, -1.0)
         return found, spheres
+
+    def _bound_names(self, violated) -> list[str]:
+        """The fixtures of the bounds in ``violated`` (a :meth:`_violated_rows` result), in the
+        program's order; the joint box is not a fixture."""
+        rows, spheres = violated
+        bad = {key[0] for key in rows if key[0] != "box"}
+        bad |= {self._slots.index(slot) for slot, _ in spheres}
+        return [self._slots[i].fixture.name for i in sorted(bad)]
 
     def _SolverHold(
         self, status: Status, fixtures: tuple, message: str, *, residual=0.0, solve_us=0.0
@@ -581,48 +604,24 @@ class FixtureProgram:
                 bad.append(slot.fixture.name)
         return tuple(bad)
 
-    def _violated_at_zero(self, rows, radii) -> tuple:
+    def _violated_at_zero(self, C, d, radii, inv_unit) -> tuple:
         """Fixtures whose bound already excludes Δq = 0: the ones a hold is blamed on."""
-        culprits = []
-        for slot, r, (bound, tol) in zip(self._slots, rows, radii):
-            if slot.kind != "none" and _bound_violation(slot, r.bound_offset, bound) > tol:
-                culprits.append(slot.fixture.name)
-        if not culprits:
-            culprits = [s.fixture.name for s in self._bounded]
-        return tuple(culprits)
+        culprits = self._bound_names(
+            self._violated_rows(np.zeros(self.num_joints), C, d, radii, inv_unit)
+        )
+        return tuple(culprits or [s.fixture.name for s in self._bounded])
 
-    def _check(
-        self,
-        dq,
-        solve_us,
-        rows,
-        radii,
-        scale,
-        unit,
-        M,
-        t,
-        tt,
-        C,
-        d,
-        *,
-        strict: bool,
-        slack: float = 0.0,
-        bound_active: bool = True,
-    ) -> TickReport | None:
-        """Checks a step against every bound and the objective (C, d: the stacked bounds).
+    def _check(self, dq, solve_us, check) -> TickReport:
+        """Checks the solver's step dq (SI) against the box, every bound and the objective.
 
-        ``tt`` is t·t. ``strict`` is for the steps found without the solver: the unconstrained
-        step must lie inside every bound and the box (then it is the program's optimum), an
-        active-set step within ``slack`` of them; None means "call the solver". Otherwise the
-        solver's step may miss by the tolerances, and a miss beyond them holds.
-        ``bound_active`` goes into the report of a step that moves the robot.
+        The step may miss a bound by its tolerance (``radii``) and the box by
+        ``bound_tolerance``; a miss beyond them, a non-finite step or an objective residual
+        worse than standing still holds the robot.
         """
-        tol = self.safety.bound_tolerance
+        radii, unit, C, d = check[1], check[3], check[7], check[8]
         # NaN fails the comparison, so a non-finite step is caught here too.
         outside = float(np.maximum(self._lo - dq, dq - self._hi).max())
-        if not outside <= (slack if strict else tol):
-            if strict:
-                return None
+        if not outside <= self.safety.bound_tolerance:
             return self._SolverHold(
                 Status.SOLUTION_TOO_LARGE,
                 ("joint_limits",),
@@ -633,35 +632,37 @@ class FixtureProgram:
             # Within tolerance of the box, the step is projected onto it: the solver's slack
             # must not let a joint creep past its limit tick after tick. Bounds are checked after.
             np.clip(dq, self._lo, self._hi, out=dq)
-        e = C @ dq + d
-        violated = [
-            slot.fixture.name
-            for slot, (bound, slot_tol) in zip(self._slots, radii)
-            if slot.kind != "none"
-            and _bound_violation(slot, e[slot.start : slot.stop], bound)
-            > (slack if strict else slot_tol)
-        ]
-        if violated and strict:
-            return None
-        res = M @ dq - t
-        residual = math.sqrt(float(res @ res))
+        violated = self._bound_names(self._violated_rows(dq, C, d, radii, 1.0 / unit))
         if violated:
+            M, t = check[4], check[5]
             return self._SolverHold(
                 Status.BOUND_VIOLATED,
                 tuple(violated),
-                f"the solver's step violates the bounds of {violated} by more than {tol:g}",
-                residual=residual,
+                f"the solver's step violates the bounds of {violated} by more than "
+                f"{self.safety.bound_tolerance:g}",
+                residual=_norm(M @ dq - t),
                 solve_us=solve_us,
             )
-        # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap.
-        if residual > self.safety.max_residual_ratio * math.sqrt(tt) + 1e-3 * unit:
+        return self._finish(dq, solve_us, check, strict=False, bound_active=True)
+
+    def _finish(self, dq, solve_us, check, *, strict: bool, bound_active: bool):
+        """The report of a step dq (SI) that holds every bound: the residual check, then OK.
+
+        ``strict`` is for the steps found without the solver: one that fails the check gives
+        None ("call the solver"); the solver's step holds the robot instead.
+        """
+        rows, _, scale, unit, M, t, tt = check[:7]
+        residual = _norm(M @ dq - t)
+        # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap. NaN
+        # fails the comparison, and the step's own norm catches a non-finite step that the
+        # objective does not see.
+        limit = self.safety.max_residual_ratio * math.sqrt(tt) + 1e-3 * unit
+        if not (residual <= limit and math.isfinite(float(dq @ dq))):
             if strict:
                 return None
             worst = max(
                 zip(self._slots, rows),
-                key=lambda sr: float(
-                    np.linalg.norm(sr[1].objective_matrix @ dq - sr[1].objective_target)
-                ),
+                key=lambda sr: _norm(sr[1].objective_matrix @ dq - sr[1].objective_target),
             )[0]
             return self._SolverHold(
                 Status.RESIDUAL_TOO_LARGE,
@@ -683,24 +684,16 @@ class FixtureProgram:
         )
 
 
+def _norm(v: np.ndarray) -> float:
+    """‖v‖ of a short vector, as a Python float (NaN if any entry is)."""
+    return math.sqrt(float(v @ v))
+
+
 def _trace_det3(G) -> tuple[float, float]:
     """The trace and determinant of a 3×3 matrix."""
     # In Python floats: indexing a 3×3 array entry by entry costs more than the arithmetic.
     (a, b, c), (d, e, f), (g, h, i) = G.tolist()
     return a + e + i, a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-
-
-def _bound_violation(slot: _Slot, e: np.ndarray, bound) -> float:
-    """How far the bounded error e lies outside its bound (≥ 0)."""
-    if slot.kind == "interval":
-        lo, hi = bound
-        if slot.dim == 1:
-            e0 = float(e[0])
-            return max(float(lo) - e0, e0 - float(hi), 0.0)
-        return float(max((lo - e).max(), (e - hi).max(), 0.0))
-    if slot.kind == "cone":
-        return max(0.0, math.sqrt(float(e @ e)) - bound)
-    return max(0.0, float((slot.facets @ e).max()) - bound)
 
 
 def _squares(x: np.ndarray) -> float:
