@@ -15,8 +15,11 @@ import pytest
 from vf_drake.bench.peers import PEER_FACETS
 from vf_drake.bench.setup import BALL_TOLERANCE
 from vf_drake.bench.solve import CONSTRAINT_COUNTS, PAPER_MS, PAPER_SPHERES, SOLVERS
+from vf_drake.bench.ticks import _PlantAlone
 from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.polyhedra import circumradius, sphere_facets, spread_sphere_facets
+from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import RunScenario
 
 
 @pytest.fixture(scope="module")
@@ -95,6 +98,19 @@ def test_ticks_cover_every_scenario(bench):
             t["back_to_back_median_us"] > 0
             and 0.0 <= t["solver_call_share"] <= t["bound_active_share"] <= 1.0
         )
+        # Every shipped scenario simulates the dynamic plant: its own step is measured too.
+        assert t["plant_mode"] == "dynamic"
+        assert t["plant_step_us"] > 0 and t["plant_real_time_factor"] > 0
+        assert t["plant_step_us"] * t["plant_real_time_factor"] == pytest.approx(1e3)
+
+
+def test_a_kinematic_robot_has_no_plant_step_to_time():
+    scenario = LoadScenario(DIAGRAMS_DIR / "virtual_rcm.yaml", duration=0.05)
+    scenario.plant.mode = "kinematic"
+    run = RunScenario(scenario, trials=1, progress=False)
+    assert _PlantAlone(scenario, run.logs[0]) == {}
+    scenario.plant.mode = "dynamic"  # the same log drives the dynamic plant
+    assert _PlantAlone(scenario, run.logs[0])["plant_step_us"] > 0
 
 
 def test_peers_ratio_and_violation(bench):

@@ -152,7 +152,11 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         ),
     )
 
-    robot_state, scene_graph, sim_plant = _AddRobot(builder, scenario, controller, n)
+    robot_state, scene_graph, sim_plant = AddSimulatedRobot(
+        builder, scenario, controller.GetOutputPort("joint_state_command"), n
+    )
+    if sim_plant is not None and joint_names(sim_plant) != joint_names(plant):
+        raise RuntimeError("the simulated and the controller's plants disagree on the joints")
     measured = robot_state
     if scenario.noise.encoder > 0:
         measured, _ = AddEncoderNoise(builder, robot_state, n, scenario.noise.encoder, h)
@@ -226,18 +230,27 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     return Simulation(diagram, model, task, controller, logger, layout, visualizer, sim_plant)
 
 
-def _AddRobot(builder, scenario, controller, n):
-    """Adds the simulated robot; returns (true state port, scene graph, dynamic plant or None)."""
+def AddSimulatedRobot(builder, scenario, command_port, n: int):
+    """Adds the scenario's simulated robot, driven by a joint set-point.
+
+    Args:
+        builder: The DiagramBuilder.
+        scenario: The :class:`~vf_drake.scenario.Scenario` (its plant mode, robot and scene).
+        command_port: The set-point [q_d; v_d] (rad, m; rad/s, m/s), size 2n — the
+            controller's ``joint_state_command``.
+        n: The robot's number of joints.
+
+    Returns:
+        (the true state port [q; v], the SceneGraph, the dynamic MultibodyPlant or None in
+        kinematic mode).
+    """
     if scenario.plant.mode == "kinematic":
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         view_plant = MultibodyPlant(0.0)
         view_plant.RegisterAsSourceForSceneGraph(scene_graph)
         AddScene(view_plant, scenario)
         robot = builder.AddNamedSystem("robot", KinematicRobot(n))
-        builder.Connect(
-            controller.GetOutputPort("joint_state_command"),
-            robot.GetInputPort("joint_state_command"),
-        )
+        builder.Connect(command_port, robot.GetInputPort("joint_state_command"))
         to_pose = builder.AddNamedSystem(
             "robot_pose", MultibodyPositionToGeometryPose(view_plant, input_multibody_state=True)
         )
@@ -262,20 +275,15 @@ def _AddRobot(builder, scenario, controller, n):
                 d=gains.prismatic_kd if prismatic else gains.revolute_kd,
             )
         )
-    builder.Connect(
-        controller.GetOutputPort("joint_state_command"),
-        plant.get_desired_state_input_port(scene.robot),
-    )
+    builder.Connect(command_port, plant.get_desired_state_input_port(scene.robot))
     feedforward = AddServoFeedforward(
         builder,
         plant,
         plant.get_state_output_port(),
-        controller.GetOutputPort("joint_state_command"),
+        command_port,
         gravity=scenario.plant.gravity_compensation,
     )
     builder.Connect(feedforward, plant.get_actuation_input_port())
-    if joint_names(plant) != joint_names(controller.problem.plant):
-        raise RuntimeError("the simulated and the controller's plants disagree on the joints")
     return plant.get_state_output_port(), scene_graph, plant
 
 

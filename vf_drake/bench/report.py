@@ -58,8 +58,12 @@ def Targets(results: dict) -> dict:
 
     measured = {n: t["real_time_factor"] for n, t in ticks.items() if "real_time_factor" in t}
     slowest = min(measured, key=measured.get) if measured else None
+    detail = f"slowest: {slowest}"
+    ceiling = ticks.get(slowest, {}).get("plant_real_time_factor")
+    if ceiling is not None:
+        detail += f" (its dynamic plant alone runs at {ceiling:.1f}× real time)"
     targets["real_time_factor_min"] = _target(
-        measured.get(slowest), REAL_TIME_FACTOR_MIN, "≥", f"slowest: {slowest}"
+        measured.get(slowest), REAL_TIME_FACTOR_MIN, "≥", detail
     )
 
     exact = {
@@ -173,12 +177,15 @@ def _FormatSolveTable(table: list) -> str:
 def _FormatTicks(ticks: dict) -> str:
     header = (
         f"{'scenario':<28} {'plant':<9} {'ticks':>6} {'median µs':>10} {'p99 µs':>9} "
-        f"{'solve µs':>9} {'b2b µs':>7} {'RTF':>6} {'ctrl':>5}  heaviest phase (median µs)"
+        f"{'solve µs':>9} {'b2b µs':>7} {'RTF':>6} {'ctrl':>5} {'plant µs':>9} {'RTF max':>8}"
+        "  heaviest phase (median µs)"
     )
     lines = [
         "(b) The full controller tick (kinematics, rows, update, solve, safety) at 1 kHz, "
         "RTF = simulated / wall time,\n    ctrl = share of the wall time in controller ticks, "
-        "b2b = the logged ticks replayed back to back (warm caches):",
+        "b2b = the logged ticks replayed back to back (warm caches),\n    plant µs = one "
+        "simulated ms of the dynamic plant alone, driven by the logged command, and RTF max the "
+        "real-time factor it allows:",
         header,
         "-" * len(header),
     ]
@@ -195,7 +202,8 @@ def _FormatTicks(ticks: dict) -> str:
             f"{name:<28} {t['plant_mode']:<9} {t['ticks']:>6d} {_fmt(t['median_us']):>10} "
             f"{_fmt(t['p99_us']):>9} {_fmt(t['solve_median_us']):>9} "
             f"{_fmt(t.get('back_to_back_median_us')):>7} {t['real_time_factor']:>6.2f} "
-            f"{100 * t['controller_share']:>4.0f}%  {heavy_text}"
+            f"{100 * t['controller_share']:>4.0f}% {_fmt(t.get('plant_step_us')):>9} "
+            f"{_fmt(t.get('plant_real_time_factor')):>8}  {heavy_text}"
         )
     return "\n".join(lines)
 

@@ -8,6 +8,11 @@ and per phase (suturing's substeps differ in their fixtures). The real-time fact
 time over wall time of the whole simulation — the diagram's other systems and the loggers
 included; ``controller_share`` is the fraction of that wall time spent in controller ticks.
 
+``plant_step_us`` is the cost of one simulated millisecond of the dynamic plant alone (its
+servo feedforward and the SceneGraph included), driven by the command the run logged: the floor
+under every simulated step, whatever the controller costs — ``plant_real_time_factor`` is the
+real-time factor a free controller and surgeon would leave.
+
 ``back_to_back_median_us`` replays the logged ticks (measured q, user input, validity, phase)
 through the controller's problem one after another, with nothing in between: the tick's cost
 with warm caches. Inside the simulation the plant's step runs between ticks and evicts them, so
@@ -134,6 +139,41 @@ def _TickStats(run, scenario, warmup_ticks: int, build_and_run_wall: float) -> d
         "holds": int(np.sum(codes > 1)),
         "phases": phases,
         "back_to_back_median_us": _ReplayBackToBack(run, keep),
+        **_PlantAlone(scenario, log),
+    }
+
+
+def _PlantAlone(scenario, log) -> dict:
+    """``{"plant_step_us", "plant_real_time_factor"}`` of the dynamic plant alone, driven by
+    the logged set-point; ``{}`` for a kinematic robot (a feedthrough: no plant to step)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from vf_drake.diagram import AddSimulatedRobot
+
+    if scenario.plant.mode != "dynamic":
+        return {}
+    t, first = np.unique(log.t, return_index=True)  # the first tick may be logged twice
+    if len(t) < 2:
+        return {}
+    q_cmd = log.q_cmd[first]
+    setpoint = np.hstack((q_cmd, np.gradient(q_cmd, t, axis=0)))
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(t, setpoint.T)))
+    _, _, plant = AddSimulatedRobot(builder, scenario, source.get_output_port(), q_cmd.shape[1])
+    simulator = Simulator(builder.Build())
+    plant.SetPositions(
+        plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), log.q[0]
+    )
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(t[-1])
+    wall = time.perf_counter() - start
+    return {
+        "plant_step_us": wall / (t[-1] - t[0]) * 1e3,  # µs of wall time per simulated ms
+        "plant_real_time_factor": (t[-1] - t[0]) / wall,
     }
 
 
