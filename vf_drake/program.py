@@ -417,7 +417,9 @@ class FixtureProgram:
         elapsed_us = (time.perf_counter() - start) * 1e6
         return self._finish(dq, elapsed_us, check, strict=True, bound_active=True)
 
-    def _violated_rows(self, dq, C, d, radii, inv_unit, *, slack=None) -> tuple[dict, list]:
+    def _violated_rows(
+        self, dq, C, d, radii, inv_unit, *, slack=None, box: bool = True
+    ) -> tuple[dict, list]:
         """The bounds and joint-box rows the step dq (SI, shape (n,)) leaves by more than a slack.
 
         ``slack`` (m or rad) applies to every bound and the box; None means each bound's own
@@ -426,7 +428,8 @@ class FixtureProgram:
         facet, a joint of the box) to ``(a, g, side)`` — the row a (n,) and value g of
         ``a x = g`` in the program's units (x = Δq · ``inv_unit``), on the side it left (+1
         above, −1 below); ``spheres`` lists the ``(slot, radius)`` of the violated norm bounds.
-        A non-finite step leaves nothing here: :meth:`_finish` refuses it.
+        ``box=False`` leaves the joint box out (the caller tested it). A non-finite step leaves
+        nothing here: :meth:`_finish` refuses it.
         """
         e = C @ dq + d
         values = e.tolist()  # Python floats: a few rows are cheaper one by one than as arrays
@@ -459,7 +462,7 @@ class FixtureProgram:
                     found[index, j] = (facet @ C[a:b], (bound - facet @ d[a:b]) * inv_unit, 1.0)
         s = self.safety.bound_tolerance if slack is None else slack
         lo, hi = self._lo, self._hi
-        if float(np.maximum(lo - dq, dq - hi).max()) > s:  # the rows only when one is out
+        if box and float(np.maximum(lo - dq, dq - hi).max()) > s:  # rows only when one is out
             eye = self._eye
             for j in np.flatnonzero(dq > hi + s).tolist():
                 found["box", j] = (eye[j], hi[j] * inv_unit, 1.0)
@@ -632,8 +635,9 @@ class FixtureProgram:
             # Within tolerance of the box, the step is projected onto it: the solver's slack
             # must not let a joint creep past its limit tick after tick. Bounds are checked after.
             np.clip(dq, self._lo, self._hi, out=dq)
-        violated = self._bound_names(self._violated_rows(dq, C, d, radii, 1.0 / unit))
-        if violated:
+        rows, spheres = self._violated_rows(dq, C, d, radii, 1.0 / unit, box=False)
+        if rows or spheres:
+            violated = self._bound_names((rows, spheres))
             M, t = check[4], check[5]
             return self._SolverHold(
                 Status.BOUND_VIOLATED,
