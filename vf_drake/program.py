@@ -30,6 +30,7 @@ answer does not pay for it each time.
 import math
 import time
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.solvers import (
@@ -102,6 +103,31 @@ RATCHET_FRACTION = 0.01
 #: is solved for Δq/s, so that costs and bounds are O(1) for the solver. Unscaled, a tick's
 #: costs are ~1e-11 — below Clarabel's absolute gap tolerance, which then stops early.
 SPEED_SCALE = 0.01
+
+
+class _TickTerms(NamedTuple):
+    """One tick's program terms, as the step checks read them (SI; stacked over the fixtures).
+
+    Attributes:
+        rows: The fixtures' :class:`FixtureRows`, in the program's order.
+        radii: Each slot's ``(bound, tolerance)`` (:meth:`FixtureProgram._bound_radius`).
+        tolerance_scale: The factor on every tolerance (> 1 while the user relaxes).
+        unit: The program's unit of motion, ``SPEED_SCALE · h`` (m).
+        M, t: The objective's rows (k_o, n) and target (k_o,), each scaled by √w.
+        tt: t·t.
+        C, d: The bounds' rows (k_b, n) and current errors (k_b,).
+    """
+
+    rows: Sequence[FixtureRows]
+    radii: list
+    tolerance_scale: float
+    unit: float
+    M: np.ndarray
+    t: np.ndarray
+    tt: float
+    C: np.ndarray
+    d: np.ndarray
+
 
 _INFEASIBLE = {
     SolutionResult.kInfeasibleConstraints,
@@ -301,7 +327,7 @@ class FixtureProgram:
         ]
         lo, hi = self.joint_limits.step_bounds(q, period)
         self._lo, self._hi = lo, hi
-        check = (rows, radii, tolerance_scale, unit, M, t, tt, C, d)
+        terms = _TickTerms(rows, radii, tolerance_scale, unit, M, t, tt, C, d)
 
         start = time.perf_counter()
         if self._try_unconstrained(Q):
@@ -312,10 +338,10 @@ class FixtureProgram:
                 dq = x * unit
                 violated = self._violated_rows(dq, C, d, radii, inv_unit, slack=0.0)
                 if violated[0] or violated[1]:
-                    report = self._active_set_step(factor, x, start, check, violated)
+                    report = self._active_set_step(factor, x, start, terms, violated)
                 else:  # inside every bound and the box: the objective's own minimiser
                     elapsed_us = (time.perf_counter() - start) * 1e6
-                    report = self._finish(dq, elapsed_us, check, strict=True, bound_active=False)
+                    report = self._finish(dq, elapsed_us, terms, strict=True, bound_active=False)
             if report is not None:
                 self._unconstrained_backoff = 0
                 return report
@@ -350,9 +376,9 @@ class FixtureProgram:
                 solve_us=solve_us,
             )
         dq = self._result.get_x_val() * unit
-        return self._check(dq, solve_us, check)
+        return self._check(dq, solve_us, terms)
 
-    def _active_set_step(self, factor, x0, start, check, violated) -> TickReport | None:
+    def _active_set_step(self, factor, x0, start, terms, violated) -> TickReport | None:
         """The optimum when the bounds x₀ violates are the active ones (module docstring).
 
         ``violated`` is :meth:`_violated_rows` of x₀. Holds the violated linear rows at equality
@@ -363,7 +389,7 @@ class FixtureProgram:
         within :data:`ACTIVE_SET_SLACK` (KKT: the program's optimum), else None — the solver
         decides.
         """
-        radii, unit, C, d = check[1], check[3], check[7], check[8]
+        radii, unit, C, d = terms.radii, terms.unit, terms.C, terms.d
         inv_unit = 1.0 / unit
         active, spheres = violated
         if spheres:
@@ -376,7 +402,7 @@ class FixtureProgram:
                 return None
             dq = step[0] * unit
             left = self._violated_rows(dq, C, d, radii, inv_unit, slack=ACTIVE_SET_SLACK)
-            return None if left[0] or left[1] else self._accept(dq, start, check)
+            return None if left[0] or left[1] else self._accept(dq, start, terms)
         # A primal active-set iteration: rows with a multiplier of the wrong sign leave the set,
         # rows the step still violates join it.
         for _ in range(MAX_ACTIVE_SET_ITERATIONS):
@@ -402,20 +428,20 @@ class FixtureProgram:
             dq = x * unit
             more, spheres = self._violated_rows(dq, C, d, radii, inv_unit, slack=ACTIVE_SET_SLACK)
             if not more and not spheres:
-                return self._accept(dq, start, check)
+                return self._accept(dq, start, terms)
             more = {k: v for k, v in more.items() if k not in active}
             if spheres or not more:
                 return None  # a ball left, or a row held at equality is not (rounding)
             active.update(more)
         return None
 
-    def _accept(self, dq, start, check) -> TickReport | None:
+    def _accept(self, dq, start, terms) -> TickReport | None:
         """The report of an active-set step dq (SI) that holds every bound and the box within
         :data:`ACTIVE_SET_SLACK`, or None if it fails the residual check."""
         # Onto the box: within the slack of a limit, the step must not creep past it.
         np.clip(dq, self._lo, self._hi, out=dq)
         elapsed_us = (time.perf_counter() - start) * 1e6
-        return self._finish(dq, elapsed_us, check, strict=True, bound_active=True)
+        return self._finish(dq, elapsed_us, terms, strict=True, bound_active=True)
 
     def _violated_rows(
         self, dq, C, d, radii, inv_unit, *, slack=None, box: bool = True
@@ -614,14 +640,14 @@ class FixtureProgram:
         )
         return tuple(culprits or [s.fixture.name for s in self._bounded])
 
-    def _check(self, dq, solve_us, check) -> TickReport:
+    def _check(self, dq, solve_us, terms) -> TickReport:
         """Checks the solver's step dq (SI) against the box, every bound and the objective.
 
         The step may miss a bound by its tolerance (``radii``) and the box by
         ``bound_tolerance``; a miss beyond them, a non-finite step or an objective residual
         worse than standing still holds the robot.
         """
-        radii, unit, C, d = check[1], check[3], check[7], check[8]
+        radii, unit, C, d = terms.radii, terms.unit, terms.C, terms.d
         # NaN fails the comparison, so a non-finite step is caught here too.
         outside = float(np.maximum(self._lo - dq, dq - self._hi).max())
         if not outside <= self.safety.bound_tolerance:
@@ -638,34 +664,32 @@ class FixtureProgram:
         rows, spheres = self._violated_rows(dq, C, d, radii, 1.0 / unit, box=False)
         if rows or spheres:
             violated = self._bound_names((rows, spheres))
-            M, t = check[4], check[5]
             return self._SolverHold(
                 Status.BOUND_VIOLATED,
                 tuple(violated),
                 f"the solver's step violates the bounds of {violated} by more than "
                 f"{self.safety.bound_tolerance:g}",
-                residual=_norm(M @ dq - t),
+                residual=_norm(terms.M @ dq - terms.t),
                 solve_us=solve_us,
             )
-        return self._finish(dq, solve_us, check, strict=False, bound_active=True)
+        return self._finish(dq, solve_us, terms, strict=False, bound_active=True)
 
-    def _finish(self, dq, solve_us, check, *, strict: bool, bound_active: bool):
+    def _finish(self, dq, solve_us, terms, *, strict: bool, bound_active: bool):
         """The report of a step dq (SI) that holds every bound: the residual check, then OK.
 
         ``strict`` is for the steps found without the solver: one that fails the check gives
         None ("call the solver"); the solver's step holds the robot instead.
         """
-        rows, _, scale, unit, M, t, tt = check[:7]
-        residual = _norm(M @ dq - t)
+        residual = _norm(terms.M @ dq - terms.t)
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap. NaN
         # fails the comparison, and the step's own norm catches a non-finite step that the
         # objective does not see.
-        limit = self.safety.max_residual_ratio * math.sqrt(tt) + 1e-3 * unit
+        limit = self.safety.max_residual_ratio * math.sqrt(terms.tt) + 1e-3 * terms.unit
         if not (residual <= limit and math.isfinite(float(dq @ dq))):
             if strict:
                 return None
             worst = max(
-                zip(self._slots, rows),
+                zip(self._slots, terms.rows),
                 key=lambda sr: _norm(sr[1].objective_matrix @ dq - sr[1].objective_target),
             )[0]
             return self._SolverHold(
@@ -675,7 +699,7 @@ class FixtureProgram:
                 residual=residual,
                 solve_us=solve_us,
             )
-        status = Status.RELAXED if scale > 1.0 else Status.OK
+        status = Status.RELAXED if terms.tolerance_scale > 1.0 else Status.OK
         return TickReport(
             status,
             (),
