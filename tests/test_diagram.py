@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from pydrake.geometry import Role
 
 from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.controller import STATUS_FIELDS
@@ -118,3 +119,22 @@ def test_the_active_phase_is_named_in_meshcat():
     meshcat = Meshcat()
     RunScenario(_scenario("suturing", duration=0.05), meshcat=meshcat, progress=False)
     assert meshcat.GetButtonNames() == ["phase 1/5: align_tip"]
+
+
+def test_the_simulated_plant_has_no_contact_geometry_on_the_phantoms():
+    """Contact with the phantoms is not simulated: their pieces keep their illustration but not
+    their proximity role in the simulated plant, whose robot keeps its own; the controller's
+    model keeps the phantom's collision geometry for the clearance queries."""
+    sim = BuildSimulation(_scenario("sinus_path"))
+
+    def count(plant, scene_graph, body, role):
+        """How many geometries of ``body`` have ``role`` in ``scene_graph``."""
+        frame = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(body).index())
+        return len(scene_graph.model_inspector().GetGeometries(frame, role))
+
+    simulated = (sim.sim_plant, sim.diagram.GetSubsystemByName("scene_graph"))
+    assert count(*simulated, "sinus_passage", Role.kIllustration) > 0
+    assert count(*simulated, "sinus_passage", Role.kProximity) == 0
+    assert count(*simulated, "tool", Role.kProximity) > 0
+    model = (sim.model.plant, sim.model.scene_graph)
+    assert count(*model, "sinus_passage", Role.kProximity) > 0

@@ -17,8 +17,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import (
-    CollisionFilterDeclaration,
-    GeometrySet,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     Role,
@@ -264,7 +262,7 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.plant.time_step)
     plant.set_name("plant")
     scene = AddScene(plant, scenario)
-    _ExcludePhantomContact(plant, scene_graph, scene)
+    _RemovePhantomContact(plant, scene_graph, scene)
     gains = scenario.plant.pd
     for index in plant.GetJointActuatorIndices(scene.robot):
         actuator = plant.get_joint_actuator(index)
@@ -287,16 +285,16 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
     return plant.get_state_output_port(), scene_graph, plant
 
 
-def _ExcludePhantomContact(plant, scene_graph, scene):
-    """Virtual fixtures shape motion; contact with the phantoms is not simulated."""
-    robot_bodies = plant.GetBodyIndices(scene.robot)
-    if scene.tool is not None:
-        robot_bodies += plant.GetBodyIndices(scene.tool)
-    phantom_bodies = [b for inst in scene.phantoms.values() for b in plant.GetBodyIndices(inst)]
-    if not phantom_bodies:
-        return
-    robot = GeometrySet([plant.GetBodyFrameIdOrThrow(b) for b in robot_bodies])
-    phantoms = GeometrySet([plant.GetBodyFrameIdOrThrow(b) for b in phantom_bodies])
-    scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeBetween(robot, phantoms)
-    )
+def _RemovePhantomContact(plant, scene_graph, scene):
+    """Virtual fixtures shape motion; contact with the phantoms is not simulated.
+
+    The phantoms' collision geometry loses its proximity role in the simulated plant's
+    SceneGraph (it keeps its illustration): filtered out instead, SceneGraph would still move
+    and sort it every step — 35 µs a step for the sinus phantom's 87 pieces, a third of the
+    plant's own step. The controller's model keeps its own copy for the clearance queries.
+    """
+    source = plant.get_source_id()
+    for instance in scene.phantoms.values():
+        for index in plant.GetBodyIndices(instance):
+            for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
+                scene_graph.RemoveRole(source, geometry, Role.kProximity)
