@@ -237,12 +237,9 @@ class VirtualFixtureController(LeafSystem):
                 command[:n] = q if readable else command[:n] + command[n:]
             command[n:] = 0.0
             clock[_LATCH] = 1.0
-        discrete.get_mutable_vector(self._errors_state).SetFromVector(
-            result.fixture_errors if result.fixture_errors.size else np.zeros(1)
-        )
-        discrete.get_mutable_vector(self._goals_state).SetFromVector(
-            result.goal_errors if result.goal_errors.size else np.zeros(1)
-        )
+        discrete.get_mutable_vector(self._errors_state).SetFromVector(result.fixture_errors)
+        if result.goal_errors.size:  # else the goals state is a placeholder no port reads
+            discrete.get_mutable_vector(self._goals_state).SetFromVector(result.goal_errors)
         state.get_mutable_abstract_state(self._report_state).set_value(report)
         status[0] = float(report.status)
         status[1] = report.residual

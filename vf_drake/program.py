@@ -50,6 +50,7 @@ from vf_drake.active_set import EqualityStep, SphereStep
 from vf_drake.errors import FixtureError, SolverError, format_choices
 from vf_drake.fixtures.base import Fixture, FixtureRows
 from vf_drake.fixtures.joint_limits import JointLimits
+from vf_drake.geometry import norm3
 from vf_drake.polyhedra import facets_for
 from vf_drake.safety import SafetyLimits, Status, TickReport
 
@@ -389,7 +390,7 @@ class FixtureProgram:
         within :data:`ACTIVE_SET_SLACK` (KKT: the program's optimum), else None — the solver
         decides.
         """
-        radii, unit, C, d = terms.radii, terms.unit, terms.C, terms.d
+        unit, C, d = terms.unit, terms.C, terms.d
         inv_unit = 1.0 / unit
         active, spheres = violated
         if spheres:
@@ -400,9 +401,7 @@ class FixtureProgram:
             step = SphereStep(factor, x0, C[a:b], d[a:b] * inv_unit, bound * inv_unit)
             if step is None:
                 return None
-            dq = step[0] * unit
-            left = self._violated_rows(dq, C, d, radii, inv_unit, slack=ACTIVE_SET_SLACK)
-            return None if left[0] or left[1] else self._accept(dq, start, terms)
+            return self._accept(step[0] * unit, start, terms)[0]
         # A primal active-set iteration: rows with a multiplier of the wrong sign leave the set,
         # rows the step still violates join it.
         for _ in range(MAX_ACTIVE_SET_ITERATIONS):
@@ -425,23 +424,31 @@ class FixtureProgram:
                 for k in wrong:
                     del active[k]
                 continue
-            dq = x * unit
-            more, spheres = self._violated_rows(dq, C, d, radii, inv_unit, slack=ACTIVE_SET_SLACK)
+            report, (more, spheres) = self._accept(x * unit, start, terms)
             if not more and not spheres:
-                return self._accept(dq, start, terms)
+                return report
             more = {k: v for k, v in more.items() if k not in active}
             if spheres or not more:
                 return None  # a ball left, or a row held at equality is not (rounding)
             active.update(more)
         return None
 
-    def _accept(self, dq, start, terms) -> TickReport | None:
-        """The report of an active-set step dq (SI) that holds every bound and the box within
-        :data:`ACTIVE_SET_SLACK`, or None if it fails the residual check."""
+    def _accept(self, dq, start, terms) -> tuple[TickReport | None, tuple]:
+        """An active-set step dq (SI) checked: ``(report, left)``.
+
+        ``left`` is what dq leaves beyond :data:`ACTIVE_SET_SLACK` (a :meth:`_violated_rows`
+        result); ``report`` is the step's, or None if it leaves anything or fails the residual
+        check.
+        """
+        left = self._violated_rows(
+            dq, terms.C, terms.d, terms.radii, 1.0 / terms.unit, slack=ACTIVE_SET_SLACK
+        )
+        if left[0] or left[1]:
+            return None, left
         # Onto the box: within the slack of a limit, the step must not creep past it.
         np.clip(dq, self._lo, self._hi, out=dq)
         elapsed_us = (time.perf_counter() - start) * 1e6
-        return self._finish(dq, elapsed_us, terms, strict=True, bound_active=True)
+        return self._finish(dq, elapsed_us, terms, strict=True, bound_active=True), left
 
     def _violated_rows(
         self, dq, C, d, radii, inv_unit, *, slack=None, box: bool = True
@@ -669,7 +676,7 @@ class FixtureProgram:
                 tuple(violated),
                 f"the solver's step violates the bounds of {violated} by more than "
                 f"{self.safety.bound_tolerance:g}",
-                residual=_norm(terms.M @ dq - terms.t),
+                residual=norm3(terms.M @ dq - terms.t),
                 solve_us=solve_us,
             )
         return self._finish(dq, solve_us, terms, strict=False, bound_active=True)
@@ -680,7 +687,7 @@ class FixtureProgram:
         ``strict`` is for the steps found without the solver: one that fails the check gives
         None ("call the solver"); the solver's step holds the robot instead.
         """
-        residual = _norm(terms.M @ dq - terms.t)
+        residual = norm3(terms.M @ dq - terms.t)
         # The slack (1e-3 of the unit of motion) absorbs the solver's optimality gap. NaN
         # fails the comparison, and the step's own norm catches a non-finite step that the
         # objective does not see.
@@ -690,7 +697,7 @@ class FixtureProgram:
                 return None
             worst = max(
                 zip(self._slots, terms.rows),
-                key=lambda sr: _norm(sr[1].objective_matrix @ dq - sr[1].objective_target),
+                key=lambda sr: norm3(sr[1].objective_matrix @ dq - sr[1].objective_target),
             )[0]
             return self._SolverHold(
                 Status.RESIDUAL_TOO_LARGE,
@@ -710,11 +717,6 @@ class FixtureProgram:
             solver_called=not strict,
             bound_active=bound_active,
         )
-
-
-def _norm(v: np.ndarray) -> float:
-    """‖v‖ of a short vector, as a Python float (NaN if any entry is)."""
-    return math.sqrt(float(v @ v))
 
 
 def _trace_det3(G) -> tuple[float, float]:
