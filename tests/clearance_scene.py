@@ -2,7 +2,8 @@
 
 At q = 0 the tool points straight down; its shaft (capsule r = 1.5 mm) runs from the tip at
 (0, 0, 0.29) m to z = 0.3785 m, its handle (cylinder r = 8 mm) above. Obstacles are welded to
-the world, each on its own body, given as (name, shape, X_WB).
+the world, each on its own body, given as (name, shape, X_WB); a HalfSpace goes on the world
+body instead (SceneGraph must not move one: see ``MovingHalfSpaces``).
 """
 
 import numpy as np
@@ -23,11 +24,13 @@ WALL = (
 )
 
 
-def MakeClearanceScene(obstacles=(WALL,), sinus=False):
+def MakeClearanceScene(obstacles=(WALL,), sinus=False, half_spaces_on_world=True):
     """Returns (diagram, plant, tick) with the obstacles welded to the world.
 
     Args:
         obstacles: (name, shape, X_WB) of each obstacle body.
+        half_spaces_on_world: Register a HalfSpace on the world body (else on its own welded
+            body, which ClearanceQuery refuses).
         sinus: Also add the sinus phantom, its path_00 at the tip (as in sinus_path.yaml).
     """
     builder = DiagramBuilder()
@@ -39,6 +42,11 @@ def MakeClearanceScene(obstacles=(WALL,), sinus=False):
     plant.WeldFrames(plant.GetFrameByName("tool_flange"), plant.GetFrameByName("tool"))
     instance = plant.AddModelInstance("obstacles")
     for name, shape, X_WB in obstacles:
+        if isinstance(shape, HalfSpace) and half_spaces_on_world:
+            plant.RegisterCollisionGeometry(
+                plant.world_body(), X_WB, shape, f"{name}_collision", CoulombFriction(1.0, 1.0)
+            )
+            continue
         body = plant.AddRigidBody(name, instance, SpatialInertia.SolidSphereWithMass(0.1, 0.01))
         plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
         plant.RegisterCollisionGeometry(
@@ -59,9 +67,23 @@ def MakeClearanceScene(obstacles=(WALL,), sinus=False):
     return diagram, plant, tick
 
 
+def ObstacleBody(plant, name):
+    """The body of the obstacle ``name``: its own, or the world body for a half-space."""
+    return plant.GetBodyByName(name) if plant.HasBodyNamed(name) else plant.world_body()
+
+
 def SetQ(tick, q) -> None:
     """Sets the tick's configuration."""
     tick.plant.SetPositions(tick.plant_context, np.asarray(q, dtype=float))
 
 
-__all__ = ["WALL", "Box", "Capsule", "HalfSpace", "MakeClearanceScene", "SetQ", "Sphere"]
+__all__ = [
+    "WALL",
+    "Box",
+    "Capsule",
+    "HalfSpace",
+    "MakeClearanceScene",
+    "ObstacleBody",
+    "SetQ",
+    "Sphere",
+]

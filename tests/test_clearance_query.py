@@ -14,7 +14,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from vf_drake.clearance.query import ClearanceQuery
 from vf_drake.errors import FixtureError
 
-from clearance_scene import WALL, MakeClearanceScene, SetQ
+from clearance_scene import WALL, MakeClearanceScene, ObstacleBody, SetQ
 
 #: A box, a sphere, a capsule and a half-space around the shaft, each ~1 mm from it at q = 0.
 OBSTACLES = (
@@ -36,7 +36,7 @@ def scene():
 
 def make_query(plant, forbidden=("wall", "ball", "bar", "floor"), **kw):
     robot = [plant.GetBodyByName("tool")]
-    bodies = [plant.GetBodyByName(name) for name in forbidden]
+    bodies = [ObstacleBody(plant, name) for name in forbidden]
     options = {"skip_filtered": False, "broadphase": "bounds", "narrowphase": "exact"} | kw
     return ClearanceQuery(
         plant,
@@ -110,7 +110,9 @@ def test_exact_distances_match_scenegraph_point_queries(scene):
             truth = shaft_truth(tick, pair)
             assert distance == pytest.approx(truth, abs=1e-9)
         assert [p.distance for p in pairs] == sorted(p.distance for p in pairs)
-    assert seen == {f"obstacles::{n}_collision" for n in ("wall", "ball", "bar", "floor")}
+    assert seen == {f"obstacles::{n}_collision" for n in ("wall", "ball", "bar")} | {
+        "floor_collision"
+    }
 
 
 def test_bounds_broadphase_finds_what_scenegraph_finds():
@@ -180,6 +182,14 @@ def test_options_are_checked(scene):
         make_query(plant, broadphase="aabb")
     with pytest.raises(FixtureError, match="narrowphase must be 'exact' or 'scene_graph'"):
         make_query(plant, narrowphase="gjk")
+
+
+def test_a_half_space_that_scenegraph_moves_is_refused():
+    """On a welded body SceneGraph moves it in FCL's tree, which it can crash (Drake #19263)."""
+    _, plant, tick = MakeClearanceScene(OBSTACLES, half_spaces_on_world=False)
+    query = make_query(plant)
+    with pytest.raises(FixtureError, match=r"'obstacles::floor_collision' is not on the world"):
+        query.Pairs(tick.plant_context, 0.003)
 
 
 def test_box_is_not_a_polytope_of_the_robot(scene):

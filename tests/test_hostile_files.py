@@ -242,6 +242,19 @@ NO_FRAMES = (
     "<sdf version='1.9'><model name='blob'><link name='blob'><inertial><mass>1</mass>"
     "</inertial></link></model></sdf>"
 )
+#: A table top as SDF writes it: a <plane> on a <static> model's link, which MultibodyPlant
+#: welds to the world, so SceneGraph moves the half-space with the link (Drake issue #19263).
+PLANE_TABLE = (
+    "<sdf version='1.9'><model name='table'><static>true</static><link name='top'>"
+    "<collision name='floor'><geometry><plane><normal>0 0 1</normal></plane></geometry>"
+    "</collision></link></model></sdf>"
+)
+#: A static box: MultibodyPlant welds its link to the world where the file puts it.
+STATIC_BOX = (
+    "<sdf version='1.9'><model name='block'><static>true</static><pose>0.3 0 0 0 0 0</pose>"
+    "<link name='top'><collision name='box'><geometry><box><size>0.1 0.1 0.1</size></box>"
+    "</geometry></collision></link></model></sdf>"
+)
 
 #: (id, {model file name: text}, scenario text, the field the message must name).
 REFUSED_ON_BUILD = [
@@ -264,6 +277,18 @@ REFUSED_ON_BUILD = [
         {"p.sdf": NOT_A_MODEL},
         "phantoms: {skin: {model: p.sdf}}\n" + TASK,
         "phantoms.skin.model",
+    ),
+    (
+        "half_space_phantom",
+        {"table.sdf": PLANE_TABLE},
+        "phantoms: {table: {model: table.sdf}}\n" + TASK,
+        "'table::floor' is not on the world frame",
+    ),
+    (
+        "static_phantom_with_a_pose",
+        {"block.sdf": STATIC_BOX},
+        "phantoms: {block: {model: block.sdf, pose: {translation: [0, 0, 1]}}}\n" + TASK,
+        "phantoms.block: the model 'block.sdf' is already welded to the world by its file",
     ),
     (
         "robot_without_base_frame",
@@ -340,6 +365,16 @@ def test_broken_models_and_missing_frames_are_refused_when_built(tmp_path, model
     # The library names the file for every scene error (the CLI, below, for every error).
     if isinstance(info.value, ModelError) or "initial_positions" in expected:
         assert message.startswith(f"{path.resolve()}: "), message
+
+
+def test_a_static_phantom_without_a_pose_stays_where_its_file_puts_it(tmp_path):
+    path = _scene_files(
+        tmp_path, {"block.sdf": STATIC_BOX}, "phantoms: {block: {model: block.sdf}}\n" + TASK
+    )
+    model = BuildSimulation(LoadScenario(path)).model
+    plant = model.plant
+    X_WB = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), plant.GetBodyByName("top"))
+    assert list(X_WB.translation()) == [0.3, 0.0, 0.0]
 
 
 # ----------------------------------------------------------------------------------- the CLI

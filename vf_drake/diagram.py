@@ -65,7 +65,7 @@ def MakeControlModel(scenario) -> ControlModel:
     """Builds the controller's plant from the scenario and resolves q0 and the task frames."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    scene = AddScene(plant, scenario)
+    scene = AddScene(plant, scenario, scene_graph=scene_graph)
     q0 = InitialPositions(plant, scenario)
     frames = {
         f.name: TaskFrame(f.name, f.frame, f.offset.GetDeterministicValue(), axis_F=tuple(f.axis))
@@ -246,7 +246,7 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         view_plant = MultibodyPlant(0.0)
         view_plant.RegisterAsSourceForSceneGraph(scene_graph)
-        AddScene(view_plant, scenario)
+        AddScene(view_plant, scenario, scene_graph=scene_graph)
         robot = builder.AddNamedSystem("robot", KinematicRobot(n))
         builder.Connect(command_port, robot.GetInputPort("joint_state_command"))
         to_pose = builder.AddNamedSystem(
@@ -261,7 +261,7 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
 
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.plant.time_step)
     plant.set_name("plant")
-    scene = AddScene(plant, scenario)
+    scene = AddScene(plant, scenario, scene_graph=scene_graph)
     _RemovePhantomContact(plant, scene_graph, scene)
     gains = scenario.plant.pd
     for index in plant.GetJointActuatorIndices(scene.robot):

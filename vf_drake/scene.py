@@ -15,6 +15,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
+from vf_drake.clearance.shape_bounds import MovingHalfSpaceMessage, MovingHalfSpaces
 from vf_drake.errors import ModelError, ScenarioError, format_choices
 from vf_drake.kinematics import frame_names, joint_names
 from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser
@@ -98,13 +99,21 @@ def _naming_the_file(function):
 def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None = None) -> Scene:
     """Adds the scenario's robot, tool and phantoms to ``plant``, welds them, and finalizes.
 
+    Args:
+        plant: An empty MultibodyPlant.
+        scenario: The scenario whose models to add.
+        scene_graph: The plant's SceneGraph. Given, the scene's collision geometry is checked
+            for half-spaces that SceneGraph would move (see ``MovingHalfSpaces``).
+
     Raises:
-        ModelError: A model file does not parse, or a named frame or body is missing.
+        ModelError: A model file does not parse, a named frame or body is missing, or a model
+            has a half-space collision geometry on one of its bodies.
     """
     from vf_drake.scenario import ScenarioFolder
 
     base = ScenarioFolder(scenario)
-    parser = MakeParser(plant, scene_graph)
+    registered = plant.geometry_source_is_registered()
+    parser = MakeParser(plant, None if registered else scene_graph)
     parser.SetAutoRenaming(True)
 
     robot = _add_model(parser, scenario.robot.model, base, "robot.model")
@@ -127,9 +136,19 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
             frame = plant.get_body(bodies[0]).body_frame()
         else:
             raise ModelError(f"phantoms.{key}: the model '{phantom.model}' has no body")
-        plant.WeldFrames(plant.world_frame(), frame, _pose(phantom.pose))
+        X_WB = _pose(phantom.pose)
+        if not _welded_to_world(plant, instance):
+            plant.WeldFrames(plant.world_frame(), frame, X_WB)
+        elif not X_WB.IsExactlyIdentity():
+            raise ModelError(
+                f"phantoms.{key}: the model '{phantom.model}' is already welded to the world by "
+                f"its file (an SDF <static> model), so phantoms.{key}.pose cannot place it; "
+                "remove one of the two"
+            )
         phantoms[key] = instance
     plant.Finalize()
+    if scene_graph is not None and (moving := MovingHalfSpaces(scene_graph.model_inspector())):
+        raise ModelError(MovingHalfSpaceMessage(moving))
     known = frame_names(plant)
     for i, task_frame in enumerate(scenario.task_frames):
         if task_frame.frame and task_frame.frame not in known:
@@ -178,6 +197,14 @@ def _add_model(parser, ref: str, base: Path, field: str):
     if not instances:
         raise ModelError(f"{field}: '{ref}' holds no model")
     return instances[0]
+
+
+def _welded_to_world(plant, instance) -> bool:
+    """True if the model's file already joined one of its bodies to the world (SDF <static>)."""
+    world = plant.world_body().index()
+    return any(
+        plant.get_joint(j).parent_body().index() == world for j in plant.GetJointIndices(instance)
+    )
 
 
 def _frame(plant, name: str, instance, field: str):

@@ -22,6 +22,8 @@ witness points and normal. Shapes, sizes and poses come from SceneGraph (its ins
   ``"scene_graph"``: SceneGraph's pair query for every pair. Either way a half-space (which
   SceneGraph measures only against spheres) is measured against the robot geometry's bounding
   capsule in closed form: exact for capsules and spheres, conservative (closer) otherwise.
+  A half-space must be on the world frame: SceneGraph moves one on a body (a welded one
+  included) in FCL's AABB tree, which it can crash (Drake issue #19263), so it is refused.
 
 The pair query ignores collision filters; pairs the model filters are skipped only when asked
 (``skip_filtered``, for a default "environment" set).
@@ -45,6 +47,8 @@ from vf_drake.clearance.shape_bounds import (
     BoundingCapsule,
     BoundingSphere,
     HalfSpaces,
+    MovingHalfSpaceMessage,
+    MovingHalfSpaces,
 )
 from vf_drake.errors import FixtureError, format_choices
 
@@ -182,6 +186,8 @@ class ClearanceQuery:
     def _Build(self, query_object) -> None:
         """Reads shapes and fixed poses from SceneGraph (once: needs a QueryObject)."""
         inspector = query_object.inspector()
+        if moving := MovingHalfSpaces(inspector):
+            raise FixtureError(MovingHalfSpaceMessage(moving))
         self.names = {}
         self.robot = []
         for body, ids in self._robot_in:
