@@ -49,6 +49,17 @@ def test_jacobian_matches_finite_differences(arm, frame, seed):
         np.testing.assert_allclose(np.cross(k.J_WF[:3, j], k.axis_W), axis_fd, atol=1e-7)
 
 
+@pytest.mark.parametrize("frame", FRAMES, ids=lambda f: f.name)
+def test_pose_alone_is_calc_without_the_jacobian(arm, frame):
+    context = arm.CreateDefaultContext()
+    arm.SetPositions(context, Q0 + 0.1)
+    evaluator = TaskFrameEvaluator(arm, frame)
+    full, pose = evaluator.Calc(context), evaluator.CalcPose(context)
+    assert pose.J_WF is None and full.J_WF.shape == (6, 7)
+    for name in ("p_WF", "R_WF", "axis_W"):
+        np.testing.assert_array_equal(getattr(pose, name), getattr(full, name))
+
+
 def test_prismatic_and_revolute_columns_differ_in_kind(arm):
     k = _kinematics(arm, FRAMES[0], Q0)
     # Prismatic joints (j2, j5) do not rotate the frame; revolute ones do.

@@ -33,15 +33,23 @@ class BandNoise:
         low, high = band_hz
         self._omega = 2.0 * math.pi * rng.uniform(low, high, (axes, _COMPONENTS))
         self._phase = rng.uniform(0.0, 2.0 * math.pi, (axes, _COMPONENTS))
-        self._amplitude = rms * math.sqrt(2.0 / _COMPONENTS)
+        self._amplitude = np.full(axes, rms * math.sqrt(2.0 / _COMPONENTS))
 
-    def value(self, t: float) -> np.ndarray:
-        """x(t), shape (axes,)."""
-        return self._amplitude * np.sin(self._omega * t + self._phase).sum(axis=1)
+    @classmethod
+    def Stack(cls, noises) -> "BandNoise":
+        """One noise whose axes are those of ``noises`` in order (one sine and one cosine
+        evaluation a sample instead of one per noise and quantity)."""
+        stacked = cls.__new__(cls)
+        stacked._omega = np.vstack([n._omega for n in noises])
+        stacked._phase = np.vstack([n._phase for n in noises])
+        stacked._amplitude = np.concatenate([n._amplitude for n in noises])
+        return stacked
 
-    def rate(self, t: float) -> np.ndarray:
-        """ẋ(t), shape (axes,)."""
-        return self._amplitude * (self._omega * np.cos(self._omega * t + self._phase)).sum(axis=1)
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x(t), ẋ(t)), each shape (axes,)."""
+        angle = self._omega * t + self._phase
+        value = self._amplitude * np.sin(angle).sum(axis=1)
+        return value, self._amplitude * (self._omega * np.cos(angle)).sum(axis=1)
 
 
 class SimulatedSurgeon(LeafSystem):
@@ -95,12 +103,12 @@ class SimulatedSurgeon(LeafSystem):
         self._n = n
         self.config = config
         rng = np.random.default_rng(seed)
-        self._tremor = BandNoise(config.tremor_amplitude, config.tremor_band_hz, 3, rng)
-        self._tremor_angular = BandNoise(
-            config.tremor_angular_amplitude, config.tremor_band_hz, 3, rng
-        )
+        tremor = BandNoise(config.tremor_amplitude, config.tremor_band_hz, 3, rng)
+        tremor_angular = BandNoise(config.tremor_angular_amplitude, config.tremor_band_hz, 3, rng)
         drift_band = (0.2 / config.drift_time_constant, 1.0 / config.drift_time_constant)
-        self._drift = BandNoise(config.drift_speed, drift_band, 3, rng)
+        drift = BandNoise(config.drift_speed, drift_band, 3, rng)
+        # Axes [tremor rotation (rad); tremor translation (m); drift velocity (m/s)].
+        self._noise = BandNoise.Stack([tremor_angular, tremor, drift])
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
         aim = rng.normal() * config.aim_error
@@ -132,7 +140,7 @@ class SimulatedSurgeon(LeafSystem):
         t = context.get_time()
         q = self._state_port.Eval(context)[: self._n]
         self._plant.SetPositions(self._plant_context, q)
-        kinematics = {name: ev.Calc(self._plant_context) for name, ev in self._frames.items()}
+        kinematics = {name: ev.CalcPose(self._plant_context) for name, ev in self._frames.items()}
         intent = np.asarray(self._task.intent(t, kinematics, self._phase(context)), dtype=float)
         c = self.config
         omega = self._R_aim @ intent[:3]
@@ -145,17 +153,13 @@ class SimulatedSurgeon(LeafSystem):
             if length > 1e-12:
                 phase = 2.0 * math.pi * c.wobble_hz * t + self._wobble_phase
                 v = v + lateral * (c.wobble * speed * math.sin(phase) / length)
-        twist = discrete_state.get_mutable_vector(self._twist).get_mutable_value()
-        tremor = discrete_state.get_mutable_vector(self._tremor_now).get_mutable_value()
-        tremor_rate = discrete_state.get_mutable_vector(self._tremor_rate).get_mutable_value()
-        rate_angular, rate = self._tremor_angular.rate(t), self._tremor.rate(t)
-        twist[:3] = omega + rate_angular
-        twist[3:] = v + self._drift.value(t) + rate
-        discrete_state.get_mutable_vector(self._intent).SetFromVector(intent)
-        tremor[:3] = self._tremor_angular.value(t)
-        tremor[3:] = self._tremor.value(t)
-        tremor_rate[:3] = rate_angular
-        tremor_rate[3:] = rate
+        noise, noise_rate = self._noise.sample(t)
+        twist = discrete_state.get_mutable_value(self._twist)
+        twist[:3] = omega + noise_rate[:3]
+        twist[3:] = v + noise[6:] + noise_rate[3:6]
+        discrete_state.get_mutable_value(self._intent)[:] = intent
+        discrete_state.get_mutable_value(self._tremor_now)[:] = noise[:6]
+        discrete_state.get_mutable_value(self._tremor_rate)[:] = noise_rate[:6]
 
 
 class HandOnHandle(LeafSystem):
