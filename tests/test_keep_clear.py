@@ -226,3 +226,33 @@ def test_ambiguous_body_names_ask_for_the_model():
         KeepClear("w", plant, ["tool"], ["base"], min_distance=1e-3)
     fixture = KeepClear("w", plant, ["tool"], ["obstacles::base"], min_distance=1e-3)
     assert fixture.forbidden_bodies == ["base"]
+
+
+def test_reused_broadphase_finds_what_a_fresh_one_finds(sinus_scene, monkeypatch):
+    """The broadphase's candidates serve later queries while the shaft moves less than the
+    skin: along a walk of small and large steps the pairs are those of a broadphase run anew
+    at every query, and it ran anew only after the large steps."""
+    _, plant, tick = sinus_scene
+    walls = KeepClear(
+        "walls", plant, ["tool"], ["sinus_passage"], min_distance=5e-4, influence_distance=3e-3
+    )
+    query = walls.query
+    runs = []
+    near = type(query)._Near
+    monkeypatch.setattr(type(query), "_Near", lambda self, *a: runs.append(1) or near(self, *a))
+    rng = np.random.default_rng(7)
+    q = np.array([0.004, 0.0, -0.029, 0.065, -0.146, 0.0, 0.029])
+    scale = np.array([1e-4, 1e-4, 1e-4, 2e-3, 2e-3, 1e-2, 1e-4])  # ~0.1 mm of shaft a step
+    found = 0
+    for k in range(150):
+        q = q + rng.normal(size=7) * scale * (20.0 if k % 25 == 24 else 1.0)
+        SetQ(tick, q)
+        reused = query.Pairs(tick.plant_context, 3e-3)
+        query._near = None  # forget the candidates: a fresh broadphase
+        fresh = query.Pairs(tick.plant_context, 3e-3)
+        key = lambda p: (p.robot_geometry, p.forbidden_geometry, p.feature, p.distance)  # noqa: E731
+        assert [key(p) for p in reused] == [key(p) for p in fresh]
+        found += len(fresh)
+    assert found > 150  # the walk stays among the walls
+    fresh_runs = 150
+    assert fresh_runs + 6 <= len(runs) < 2 * fresh_runs  # anew after each large step, not each

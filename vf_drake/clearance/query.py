@@ -62,6 +62,11 @@ _FEATURES = ("closest", "end_a", "end_b")
 #: which may find a pair closer than FCL's estimate.
 _PAIRWISE_SLACK = 1e-3
 
+#: How much farther (m) than asked the numpy broadphase looks, so that its candidates serve
+#: the queries that follow until an end of a robot capsule has moved that far (the skin of a
+#: Verlet list): every point of a segment moves at most as far as its farther end.
+BROADPHASE_SKIN = 0.5e-3
+
 
 @dataclass(slots=True)
 class ClearancePair:
@@ -138,6 +143,11 @@ class _Robot:
     def segment(self) -> bool:
         """True for a capsule (a segment core), False for a sphere (a point)."""
         return bool(np.any(self.a_G != self.b_G))
+
+
+def _LargestNorm(rows: np.ndarray) -> float:
+    """The largest Euclidean norm of the rows of an (R, 3) array."""
+    return math.sqrt(float(np.einsum("ri,ri->r", rows, rows).max()))
 
 
 def _kind(shape) -> str:
@@ -229,6 +239,7 @@ class ClearanceQuery:
                 if inspector.CollisionFiltered(r.gid, f)
             }
         self.radii = np.array([r.radius for r in self.robot])
+        self._near = None  # (A, B, reach, candidates) of the broadphase's last answer
         self._robot_values = {r.gid.get_value() for r in self.robot}
         self._forbidden_values = {
             f.get_value() for f in self.fixed_ids + [m[0] for m in self.moving]
@@ -386,7 +397,7 @@ class ClearanceQuery:
             return [self._PairwiseCandidates(pairs, robot) for robot in self.robot]
         per_robot = [np.zeros(0, dtype=int)] * len(self.robot)
         if self.fixed_ids:
-            per_robot = self._Near(A, B, self.radii, max_distance)
+            per_robot = self._NearReused(A, B, max_distance)
         out = []
         for robot, fixed in zip(self.robot, per_robot):
             moving = [m[0] for m in self.moving]
@@ -398,6 +409,20 @@ class ClearanceQuery:
                 moving = [g for g in moving if (robot.gid, g) not in self.filtered]
             out.append((fixed, moving))
         return out
+
+    def _NearReused(self, A, B, max_distance) -> list:
+        """:meth:`_Near`'s answer for the capsules [A[j], B[j]], from the last one computed while
+        no capsule end has moved farther than its extra reach (:data:`BROADPHASE_SKIN`): a
+        pair within ``max_distance`` now was within ``max_distance`` + that move then."""
+        if self._near is not None:
+            A0, B0, reach, near = self._near
+            moved = max(_LargestNorm(A - A0), _LargestNorm(B - B0))
+            if max_distance + moved <= reach:
+                return near
+        reach = max_distance + BROADPHASE_SKIN
+        near = self._Near(A, B, self.radii, reach)
+        self._near = (A.copy(), B.copy(), reach, near)
+        return near
 
     def _Near(self, A, B, rho, max_distance) -> list:
         """For each robot capsule j ([A[j], B[j]] ⊕ ρ[j], world, m): the indices of the fixed

@@ -25,7 +25,7 @@ Metrics (from the logged joint positions, as the paper does with the encoders):
 how deep the shaft goes into the walls, 0 while clear — from this task's own SceneGraph queries,
 independent of the controller's), ``clearance`` (mm, per trial: the smallest shaft-to-wall
 distance), ``wall_query_us`` (µs, per trial: the median cost of the fixture's queries and
-Jacobians at the logged configurations) and ``path_progress``.
+Jacobians at windows of consecutive logged configurations) and ``path_progress``.
 """
 
 import math
@@ -44,8 +44,9 @@ from vf_drake.problem import Goal, Phase, TickContext
 from vf_drake.tasks.base import Series, Task, Visual
 from vf_drake.tasks.path_push import CheckPathSettings, CheckStartOnPath, PushVelocity
 
-#: Ticks (at most) whose queries are timed again for ``wall_query_us``.
-TIMED_TICKS = 400
+#: Ticks (at most) whose queries are timed again for ``wall_query_us``: this many windows of
+#: consecutive ticks, spread over the run.
+TIMED_WINDOWS, TIMED_TICKS = 4, 400
 
 #: Objective weight of the surgeon's rotation (m²/rad²): (10 mm)².
 STEER_WEIGHT = 1e-4
@@ -268,10 +269,15 @@ class SinusPath(Task):
 
     def query_cost_us(self, q_log) -> float:
         """The median wall time (µs) of the walls fixture's Prepare (queries and Jacobians) at
-        up to :data:`TIMED_TICKS` of the logged configurations — what a control tick pays."""
+        up to :data:`TIMED_TICKS` of the logged configurations — what a control tick pays.
+
+        They are timed in :data:`TIMED_WINDOWS` windows of consecutive ticks, in the run's
+        order, so that the broadphase's candidates are reused as they were in the run."""
         _, plant_context, tick = self._Query()
         plant = self.context.plant
-        index = np.unique(np.linspace(0, len(q_log) - 1, min(TIMED_TICKS, len(q_log))).astype(int))
+        width = max(1, min(TIMED_TICKS, len(q_log)) // TIMED_WINDOWS)
+        starts = np.linspace(0, max(len(q_log) - width, 0), TIMED_WINDOWS).astype(int)
+        index = np.unique((starts[:, None] + np.arange(width)).ravel().clip(0, len(q_log) - 1))
         times = []
         for i in index:
             plant.SetPositions(plant_context, q_log[i])
