@@ -7,7 +7,9 @@ witness points and normal. Shapes, sizes and poses come from SceneGraph (its ins
 
 * **broadphase** — ``"bounds"`` (default): each robot geometry's bounding capsule against each
   forbidden geometry's face half-spaces and bounding sphere
-  (:mod:`vf_drake.clearance.shape_bounds`), in numpy; or ``"scene_graph"``: SceneGraph's own
+  (:mod:`vf_drake.clearance.shape_bounds`), in numpy, looking :data:`BROADPHASE_SKIN` farther
+  than asked so that its candidates serve the queries that follow until the robot has moved
+  that far; or ``"scene_graph"``: SceneGraph's own
   ``ComputeSignedDistancePairwiseClosestPoints`` over the whole scene (its AABB tree; much
   slower for many adjacent pieces on welded bodies, which it visits pair by pair although they
   are filtered; and it throws for a scene with a half-space, which Drake measures only against
