@@ -15,7 +15,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from vf_drake.clearance.shape_bounds import MovingHalfSpaceMessage, MovingHalfSpaces
+from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
 from vf_drake.errors import ModelError, ScenarioError, format_choices
 from vf_drake.kinematics import frame_names, joint_names
 from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser

@@ -45,12 +45,11 @@ from vf_drake.clearance.capsule_distance import (
     SegmentPolytopes,
     TransformPolytope,
 )
+from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
 from vf_drake.clearance.shape_bounds import (
     BoundingCapsule,
     BoundingSphere,
     HalfSpaces,
-    MovingHalfSpaceMessage,
-    MovingHalfSpaces,
 )
 from vf_drake.errors import FixtureError, format_choices
 

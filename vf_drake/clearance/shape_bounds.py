@@ -27,11 +27,10 @@ from pydrake.geometry import (
     Ellipsoid,
     HalfSpace,
     Mesh,
-    Role,
     Sphere,
 )
 
-from vf_drake.errors import FixtureError, format_choices
+from vf_drake.errors import FixtureError
 
 
 def HalfSpaces(shape) -> tuple[np.ndarray, np.ndarray]:
@@ -117,33 +116,3 @@ def SegmentPointDistances(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> n
     t = np.clip(r @ d / length2, 0.0, 1.0)
     r = r - t[:, None] * d
     return np.sqrt(np.einsum("ij,ij->i", r, r))
-
-
-def MovingHalfSpaces(inspector) -> list[str]:
-    """The names of the half-spaces with a proximity role that are not on the world frame.
-
-    SceneGraph moves such a half-space with its frame (a body welded to the world included) in
-    FCL's dynamic AABB tree, where its unbounded box can corrupt the tree and crash the process
-    on a later pose update (Drake issue #19263; measured here: a segfault after a few hundred
-    poses of the clearance tests' scene with its floor on a welded body). A half-space on the
-    world frame is anchored and safe.
-
-    Args:
-        inspector: SceneGraph's model inspector.
-    """
-    world = inspector.world_frame_id()
-    return [
-        inspector.GetName(g)
-        for g in inspector.GetAllGeometryIds(Role.kProximity)
-        if isinstance(inspector.GetShape(g), HalfSpace) and inspector.GetFrameId(g) != world
-    ]
-
-
-def MovingHalfSpaceMessage(names: list[str]) -> str:
-    """The error for :func:`MovingHalfSpaces`' answer: what is wrong and what to do."""
-    return (
-        f"the half-space collision geometry {format_choices(names)} is not on the world frame: "
-        "SceneGraph's collision engine can crash the process on a half-space that moves with a "
-        "body, a welded or <static> one included (Drake issue #19263). Use a large Box instead, "
-        "or register the HalfSpace on the world body"
-    )
