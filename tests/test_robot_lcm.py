@@ -9,17 +9,23 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vf_drake import FixtureError, MoveAlongLine, Status, VirtualFixtureController
+from vf_drake.cli import main
+from vf_drake.diagram import BuildSimulation, MakeControlModel
 from vf_drake.kinematics import joint_names
 from vf_drake.robot_lcm import (
     COMMAND_CHANNEL,
     STATE_CHANNEL,
     AddLcmRobot,
+    LcmRobot,
     LcmRobotCommandPublisher,
     LcmRobotStateReceiver,
     MakeRobotStateMessage,
 )
+from vf_drake.scenario import PLANT_MODES, CheckScenario, LoadScenarioText
+from vf_drake.simulation import Kinematics, RunScenario
 
 from mixed_arm import Q0
+from scenario_tasks import STEADY_HAND_TOOL_TIP
 
 H = 1e-3
 PUSH = np.r_[0, 0, 0, 0.004, 0.001, 0]  # 4 mm/s along the line, 1 mm/s across it
@@ -190,3 +196,100 @@ def _tip(arm, tip, q):
     context = arm.CreateDefaultContext()
     arm.SetPositions(context, q)
     return TaskFrameEvaluator(arm, tip).Calc(context).p_WF
+
+
+# ------------------------------------------------------------- a scenario on a robot over LCM
+
+LCM_SCENARIO = (
+    STEADY_HAND_TOOL_TIP
+    + """name: on_hardware
+task: !FixtureListTask
+  fixtures:
+    - {type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0]}
+  velocity: [0.004, 0.0, 0.0]
+input: {source: script}
+plant: {mode: lcm, lcm_url: "memq://", first_state_timeout: 0.05}
+duration: 0.05
+"""
+)
+
+
+def _lcm_scenario():
+    scenario = LoadScenarioText(LCM_SCENARIO)
+    CheckScenario(scenario)
+    return scenario
+
+
+def test_a_scenario_drives_a_robot_over_lcm():
+    """The scenario's controller, task and input (the scripted hand), with the robot on LCM:
+    every tick's command goes out and the tip follows the line."""
+    sim = BuildSimulation(_lcm_scenario())
+    assert sim.sim_plant is None and sim.hardware is not None
+    lcm, robot = sim.hardware.lcm, sim.hardware.robot
+    names = joint_names(sim.model.plant)
+    q = sim.model.q0.copy()
+    commands = []
+    lcm.Subscribe(COMMAND_CHANNEL, lambda d: commands.append(lcmt_robot_state.decode(d)))
+    simulator = Simulator(sim.diagram)
+    context = simulator.get_mutable_context()
+    lcm.Publish(STATE_CHANNEL, MakeRobotStateMessage(names, q, 0.0).encode())
+    robot.ReceiveFirstState(lcm, context)
+    simulator.Initialize()
+    for k in range(100):
+        simulator.AdvanceTo((k + 0.5) * H)
+        lcm.HandleSubscriptions(0)
+        if commands:
+            q = np.array(commands[-1].joint_position)
+        lcm.Publish(STATE_CHANNEL, MakeRobotStateMessage(names, q, (k + 0.5) * H).encode())
+        simulator.AdvanceTo((k + 1) * H)
+    controller = sim.controller.GetMyContextFromRoot(context)
+    assert Status(int(sim.controller.GetOutputPort("status").Eval(controller)[0])) == Status.OK
+    assert robot.publisher.withheld == 0 and len(commands) >= 99
+    kinematics = Kinematics(sim.model.plant)
+    tip = sim.model.task_frames["tool_tip"]
+    moved = kinematics(tip, q).p_WF - kinematics(tip, sim.model.q0).p_WF
+    assert moved[0] == pytest.approx(0.004 * 0.1, rel=0.1)
+    assert np.hypot(*moved[1:]) <= 1e-4 + 1e-9
+
+
+def test_a_run_starts_from_the_robot_and_holds_when_it_goes_quiet(monkeypatch):
+    """One state message, then silence: the run starts from it, sends a few commands, holds
+    (NON_FINITE) once the state is stale, and still logs every tick and its metrics."""
+    scenario = _lcm_scenario()
+    model = MakeControlModel(scenario)
+    first = MakeRobotStateMessage(joint_names(model.plant), model.q0, 0.0)
+    receive = LcmRobot.ReceiveFirstState
+
+    def robot_says_hello(self, lcm, context, timeout):
+        lcm.Publish(STATE_CHANNEL, first.encode())  # the robot's one message
+        return receive(self, lcm, context, timeout)
+
+    monkeypatch.setattr(LcmRobot, "ReceiveFirstState", robot_says_hello)
+    result = RunScenario(scenario, progress=False)
+    log = result.logs[0]
+    assert log.ticks >= 50
+    codes = log.status[:, 0].astype(int)
+    assert codes[0] == Status.OK and codes[-1] == Status.NON_FINITE
+    assert np.isnan(log.q[-1]).all() and np.isfinite(log.q[0]).all()
+    assert 1 <= result.simulations[0].hardware.robot.publisher.published <= 5
+    assert result.wall_time[0] >= 0.05  # paced at real time
+    assert result.metrics["status_counts"]["non_finite"] >= 40  # the holds are reported
+
+
+def test_without_a_robot_the_run_stops_with_one_line(capsys, tmp_path):
+    path = tmp_path / "on_hardware.yaml"
+    path.write_text(LCM_SCENARIO)
+    assert main(["simulate", str(path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no good robot state on 'VF_ROBOT_STATE' within 0.05 s" in err
+
+
+def test_the_cli_offers_every_plant_mode():
+    from vf_drake.cli import _parser
+
+    choices = next(
+        a.choices
+        for a in _parser()._subparsers._group_actions[0].choices["simulate"]._actions
+        if "--plant" in a.option_strings
+    )
+    assert tuple(choices) == PLANT_MODES

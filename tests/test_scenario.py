@@ -56,7 +56,7 @@ BAD_FILES = [
     ("robto: {}\n", "field 'robto': unknown field of Scenario; valid choices: 'name'"),
     (
         "plant: {mode: quantum}\n",
-        "field 'plant.mode': must be 'kinematic' or 'dynamic'; got 'quantum'",
+        "field 'plant.mode': must be 'kinematic', 'dynamic' or 'lcm'; got 'quantum'",
     ),
     ("task: !Nope {}\n", "field 'task': unknown type tag '!Nope'; valid choices:"),
     ("seed: abc\n", "field 'seed': expected an integer; got 'abc'"),

@@ -48,7 +48,11 @@ def _parser():
         help="trials run at once, one process each (default 1; the same logs either way)",
     )
     simulate.add_argument("--input", choices=INPUT_SOURCES, help="swap the input source")
-    simulate.add_argument("--plant", choices=("kinematic", "dynamic"), help="the plant mode")
+    simulate.add_argument(
+        "--plant",
+        choices=("kinematic", "dynamic", "lcm"),  # scenario.PLANT_MODES (a test checks)
+        help="the plant mode (lcm: a real robot over LCM, at real time; see vf_drake.robot_lcm)",
+    )
     simulate.add_argument("--control-period", type=float, help="control period (s)")
     simulate.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
     simulate.add_argument(

@@ -88,7 +88,8 @@ class Simulation:
         logger: The VectorLogSink of every logged signal, side by side.
         log_layout: Signal name → its columns in ``logger``'s data (see :mod:`vf_drake.logs`).
         visualizer: The MeshcatVisualizer, or None.
-        sim_plant: The dynamic plant, or None in kinematic mode.
+        sim_plant: The dynamic plant, or None in kinematic and lcm modes.
+        hardware: The :class:`LcmHardware` in lcm mode, else None.
     """
 
     diagram: object
@@ -99,6 +100,7 @@ class Simulation:
     log_layout: dict = field(default_factory=dict)
     visualizer: object = None
     sim_plant: object = None
+    hardware: object = None
 
 
 def MakeDiagram(scenario, *, meshcat=None, seed: int | None = None, input_source: str = ""):
@@ -150,15 +152,23 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         ),
     )
 
-    robot_state, scene_graph, sim_plant = AddSimulatedRobot(
-        builder, scenario, controller.GetOutputPort("joint_state_command"), n
-    )
-    if sim_plant is not None and joint_names(sim_plant) != joint_names(plant):
-        raise RuntimeError("the simulated and the controller's plants disagree on the joints")
-    measured = robot_state
-    if scenario.noise.encoder > 0:
-        measured, _ = AddEncoderNoise(builder, robot_state, n, scenario.noise.encoder, h)
-    builder.Connect(measured, controller.GetInputPort("robot_state"))
+    hardware = None
+    if scenario.plant.mode == "lcm":
+        # The measured state is NaN while stale: the simulated hand and the views follow the
+        # command (finite always) instead.
+        hardware, scene_graph, robot_state = _AddLcmRobot(builder, scenario, controller)
+        measured = hardware.robot.receiver.GetOutputPort("robot_state")
+        sim_plant = None
+    else:
+        robot_state, scene_graph, sim_plant = AddSimulatedRobot(
+            builder, scenario, controller.GetOutputPort("joint_state_command"), n
+        )
+        if sim_plant is not None and joint_names(sim_plant) != joint_names(plant):
+            raise RuntimeError("the simulated and the controller's plants disagree on the joints")
+        measured = robot_state
+        if scenario.noise.encoder > 0:
+            measured, _ = AddEncoderNoise(builder, robot_state, n, scenario.noise.encoder, h)
+        builder.Connect(measured, controller.GetInputPort("robot_state"))
 
     surgeon = builder.AddNamedSystem(
         "surgeon", SimulatedSurgeon(task, plant, scenario.surgeon, seed=seed)
@@ -225,7 +235,64 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
 
     diagram = builder.Build()
     diagram.set_name(scenario.name or "vf_drake")
-    return Simulation(diagram, model, task, controller, logger, layout, visualizer, sim_plant)
+    return Simulation(
+        diagram, model, task, controller, logger, layout, visualizer, sim_plant, hardware
+    )
+
+
+@dataclass
+class LcmHardware:
+    """A real robot over LCM (lcm mode).
+
+    Attributes:
+        lcm: The ``DrakeLcm``.
+        robot: The :class:`~vf_drake.robot_lcm.LcmRobot` systems.
+        first_state_timeout: How long to wait for its first state (s).
+    """
+
+    lcm: object
+    robot: object
+    first_state_timeout: float
+
+
+def _AddLcmRobot(builder, scenario, controller):
+    """The robot over LCM; returns (its :class:`LcmHardware`, a SceneGraph showing the scene at
+    the controller's command, the commanded state [q_cmd; 0] port)."""
+    from pydrake.lcm import DrakeLcm
+
+    from vf_drake.robot_lcm import AddLcmRobot
+
+    config = scenario.plant
+    lcm = DrakeLcm(config.lcm_url) if config.lcm_url else DrakeLcm()
+    robot = AddLcmRobot(
+        builder,
+        controller,
+        lcm,
+        state_channel=config.state_channel,
+        command_channel=config.command_channel,
+        timeout=config.state_timeout or None,
+    )
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    view_plant = MultibodyPlant(0.0)
+    view_plant.RegisterAsSourceForSceneGraph(scene_graph)
+    AddScene(view_plant, scenario, scene_graph=scene_graph)
+    n = view_plant.num_positions()
+    commanded = builder.AddNamedSystem("commanded_state", Multiplexer([n, n]))
+    builder.Connect(
+        controller.GetOutputPort("joint_position_command"), commanded.get_input_port(0)
+    )
+    still = builder.AddNamedSystem("commanded_state.velocity", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(still.get_output_port(), commanded.get_input_port(1))
+    to_pose = builder.AddNamedSystem(
+        "robot_pose", MultibodyPositionToGeometryPose(view_plant, input_multibody_state=True)
+    )
+    builder.Connect(commanded.get_output_port(), to_pose.get_input_port())
+    builder.Connect(
+        to_pose.get_output_port(), scene_graph.get_source_pose_port(view_plant.get_source_id())
+    )
+    robot.receiver.view_plant = view_plant  # keeps the plant alive as long as the diagram
+    hardware = LcmHardware(lcm, robot, config.first_state_timeout)
+    return hardware, scene_graph, commanded.get_output_port()
 
 
 def AddSimulatedRobot(builder, scenario, command_port, n: int):

@@ -27,7 +27,7 @@ from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
 
-PLANT_MODES = ("kinematic", "dynamic")
+PLANT_MODES = ("kinematic", "dynamic", "lcm")
 
 #: Largest scenario file read (bytes): a scenario is a few kB; a bigger file is refused unread.
 MAX_SCENARIO_BYTES = 1 << 20
@@ -116,18 +116,30 @@ class PlantConfig:
     """How the robot moves.
 
     Attributes:
-        mode: ``"kinematic"`` (the robot follows the command exactly) or ``"dynamic"`` (a
+        mode: ``"kinematic"`` (the robot follows the command exactly), ``"dynamic"`` (a
             discrete MultibodyPlant with joint PD tracking, and a feedforward that cancels
-            gravity and the joints' damping).
+            gravity and the joints' damping) or ``"lcm"`` (a real robot, over LCM:
+            :mod:`vf_drake.robot_lcm`; the run is paced at real time).
         time_step: The dynamic plant's time step (s).
         gravity_compensation: Feed the gravity torques forward (dynamic mode).
         pd: The PD gains (dynamic mode).
+        lcm_url: The LCM URL (lcm mode); empty for Drake's default (UDP multicast).
+        state_channel, command_channel: The robot's channels (lcm mode).
+        state_timeout: A state older than this is stale (s, lcm mode); 0 for three control
+            periods.
+        first_state_timeout: How long to wait for the robot's first state (s of wall time,
+            lcm mode).
     """
 
     mode: str = "kinematic"
     time_step: float = 1e-3
     gravity_compensation: bool = True
     pd: PdGains = field(default_factory=PdGains)
+    lcm_url: str = ""
+    state_channel: str = "VF_ROBOT_STATE"
+    command_channel: str = "VF_ROBOT_COMMAND"
+    state_timeout: float = 0.0
+    first_state_timeout: float = 5.0
 
 
 @dataclass
@@ -249,6 +261,11 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     positive(fail, "plant.time_step", scenario.plant.time_step, upper=0.1)
     if scenario.plant.mode not in PLANT_MODES:
         fail("plant.mode", f"must be {format_choices(PLANT_MODES)}; got {scenario.plant.mode!r}")
+    non_negative(fail, "plant.state_timeout", scenario.plant.state_timeout, upper=1.0)
+    positive(fail, "plant.first_state_timeout", scenario.plant.first_state_timeout, upper=600.0)
+    for name in ("state_channel", "command_channel"):
+        if not getattr(scenario.plant, name):
+            fail(f"plant.{name}", "an LCM channel name is needed")
     if not isinstance(scenario.trials, int) or not 1 <= scenario.trials <= 1000:
         fail("trials", f"must be an integer from 1 to 1000; got {scenario.trials!r}")
     if not isinstance(scenario.seed, int) or scenario.seed < 0:

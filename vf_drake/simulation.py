@@ -84,7 +84,7 @@ def RunScenario(
         progress: Show a progress bar; by default when stderr is a terminal and the run is
             longer than a few seconds of simulated time.
         realtime_rate: Pace the simulation (1.0 = real time) for watching; 0 = as fast as
-            possible.
+            possible. Always 1.0 with a real robot (plant mode ``lcm``).
         jobs: Trials simulated at once, each in its own process (``spawn``ed), for runs of
             several trials; the logs are those of a serial run. Ignored (serial) with
             ``meshcat``, ``record`` or ``realtime_rate``. Tick times measured while trials share
@@ -97,6 +97,8 @@ def RunScenario(
     seed = scenario.seed if seed is None else seed
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise ValueError(f"jobs must be an integer ≥ 1; got {jobs!r}")
+    if scenario.plant.mode == "lcm":
+        realtime_rate = 1.0  # a real robot runs at real time, one trial after another
     parallel = jobs > 1 and trials > 1 and meshcat is None and not record and not realtime_rate
     total = trials * scenario.duration
     if progress is None:
@@ -196,6 +198,9 @@ def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> Trial
         sim.visualizer.StartRecording()
     interrupted = None
     try:
+        if sim.hardware is not None:  # the controller starts from the robot's own state
+            hardware = sim.hardware
+            hardware.robot.ReceiveFirstState(hardware.lcm, context, hardware.first_state_timeout)
         simulator.Initialize()
         t = 0.0
         while t < scenario.duration - 1e-12:

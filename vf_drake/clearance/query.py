@@ -324,6 +324,9 @@ class ClearanceQuery:
             poses.append(np.column_stack((R_WB @ r.R_BG, R_WB @ r.p_BG + X_WB[:, 3])))
         A = np.array([X[:, :3] @ r.a_G + X[:, 3] for r, X in zip(self.robot, poses)])
         B = np.array([X[:, :3] @ r.b_G + X[:, 3] for r, X in zip(self.robot, poses)])
+        if not math.isfinite(float(A.sum() + B.sum())):
+            # Never into SceneGraph: FCL's tree can crash on non-finite poses.
+            raise FixtureError("the robot's pose is not finite (its joint positions?)")
         candidates = self._Candidates(query, A, B, max_distance)
         for j, (robot, X, (fixed, moving)) in enumerate(zip(self.robot, poses, candidates)):
             R, p = X[:, :3], X[:, 3]

@@ -256,12 +256,16 @@ class SinusPath(Task):
 
     def clearances(self, q_log) -> np.ndarray:
         """The smallest shaft-to-wall signed distance at each logged q (m), capped at
-        ``metric_distance``; negative means penetration. Shape (k,)."""
+        ``metric_distance``; negative means penetration; NaN where q is not finite. Shape
+        (k,)."""
         _, plant_context, _ = self._Query()
         plant = self.context.plant
         cap = self.config.metric_distance
         out = np.empty(len(q_log))
         for i, q in enumerate(q_log):
+            if not np.all(np.isfinite(q)):  # a real robot's stale reading
+                out[i] = math.nan
+                continue
             plant.SetPositions(plant_context, q)
             pairs = self.walls.ClosestPairs(plant_context, cap, limit=1)
             out[i] = pairs[0].distance if pairs else cap
