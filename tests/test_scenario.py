@@ -58,6 +58,10 @@ BAD_FILES = [
         "plant: {mode: quantum}\n",
         "field 'plant.mode': must be 'kinematic', 'dynamic' or 'lcm'; got 'quantum'",
     ),
+    (
+        "plant: {lcm_url: 'udp://239.255.76.67:7667'}\n",
+        "field 'plant.lcm_url': its scheme must be 'udpm', 'mpudpm', 'memq', 'file' or 'tcpq'",
+    ),
     ("task: !Nope {}\n", "field 'task': unknown type tag '!Nope'; valid choices:"),
     ("seed: abc\n", "field 'seed': expected an integer; got 'abc'"),
     (

@@ -30,6 +30,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
+from vf_drake.errors import ScenarioError
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
@@ -263,7 +264,11 @@ def _AddLcmRobot(builder, scenario, controller):
     from vf_drake.robot_lcm import AddLcmRobot
 
     config = scenario.plant
-    lcm = DrakeLcm(config.lcm_url) if config.lcm_url else DrakeLcm()
+    try:
+        lcm = DrakeLcm(config.lcm_url) if config.lcm_url else DrakeLcm()
+    except RuntimeError as e:  # a bad URL, or no multicast route
+        url = config.lcm_url or "Drake's default"
+        raise ScenarioError(f"field 'plant.lcm_url': cannot open LCM at {url}: {e}") from None
     robot = AddLcmRobot(
         builder,
         controller,

@@ -29,6 +29,9 @@ from vf_drake.tasks.fixture_list import FixtureListTask
 
 PLANT_MODES = ("kinematic", "dynamic", "lcm")
 
+#: LCM's providers (the scheme of an LCM URL).
+LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
+
 #: Largest scenario file read (bytes): a scenario is a few kB; a bigger file is refused unread.
 MAX_SCENARIO_BYTES = 1 << 20
 
@@ -266,6 +269,14 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     for name in ("state_channel", "command_channel"):
         if not getattr(scenario.plant, name):
             fail(f"plant.{name}", "an LCM channel name is needed")
+    scheme = scenario.plant.lcm_url.partition("://")[0]
+    if scenario.plant.lcm_url and scheme not in LCM_PROVIDERS:
+        # LCM answers an unknown provider with a message and an LCM that never delivers.
+        fail(
+            "plant.lcm_url",
+            f"its scheme must be {format_choices(LCM_PROVIDERS)} (udpm://239.255.76.67:7667, "
+            f"say); got {scenario.plant.lcm_url!r}",
+        )
     if not isinstance(scenario.trials, int) or not 1 <= scenario.trials <= 1000:
         fail("trials", f"must be an integer from 1 to 1000; got {scenario.trials!r}")
     if not isinstance(scenario.seed, int) or scenario.seed < 0:
