@@ -55,7 +55,7 @@ class RobotRig:
         self.lcm.Subscribe(COMMAND_CHANNEL, self._Command)
         if first_state:
             self.publish(0.0)  # the controller's first command is the robot's first state
-            self.first = self.robot.ReceiveFirstState(self.lcm, root)
+            self.first = self.robot.ReceiveFirstState(root)
             self.simulator.Initialize()
 
     def _Command(self, data):
@@ -180,7 +180,7 @@ def test_the_first_state_is_awaited_and_without_one_nothing_starts(rig, arm, tip
     with pytest.raises(
         FixtureError, match=r"no good robot state on 'VF_ROBOT_STATE' within 0\.05"
     ):
-        bare.robot.ReceiveFirstState(bare.lcm, bare.simulator.get_mutable_context(), 0.05)
+        bare.robot.ReceiveFirstState(bare.simulator.get_mutable_context(), 0.05)
     with pytest.raises(FixtureError, match="initial robot state is not finite"):
         bare.simulator.Initialize()
 
@@ -225,7 +225,8 @@ def test_a_scenario_drives_a_robot_over_lcm():
     every tick's command goes out and the tip follows the line."""
     sim = BuildSimulation(_lcm_scenario())
     assert sim.sim_plant is None and sim.hardware is not None
-    lcm, robot = sim.hardware.lcm, sim.hardware.robot
+    robot = sim.hardware
+    lcm = robot.lcm
     names = joint_names(sim.model.plant)
     q = sim.model.q0.copy()
     commands = []
@@ -233,7 +234,7 @@ def test_a_scenario_drives_a_robot_over_lcm():
     simulator = Simulator(sim.diagram)
     context = simulator.get_mutable_context()
     lcm.Publish(STATE_CHANNEL, MakeRobotStateMessage(names, q, 0.0).encode())
-    robot.ReceiveFirstState(lcm, context)
+    robot.ReceiveFirstState(context)
     simulator.Initialize()
     for k in range(100):
         simulator.AdvanceTo((k + 0.5) * H)
@@ -260,9 +261,9 @@ def test_a_run_starts_from_the_robot_and_holds_when_it_goes_quiet(monkeypatch):
     first = MakeRobotStateMessage(joint_names(model.plant), model.q0, 0.0)
     receive = LcmRobot.ReceiveFirstState
 
-    def robot_says_hello(self, lcm, context, timeout):
-        lcm.Publish(STATE_CHANNEL, first.encode())  # the robot's one message
-        return receive(self, lcm, context, timeout)
+    def robot_says_hello(self, context, timeout):
+        self.lcm.Publish(STATE_CHANNEL, first.encode())  # the robot's one message
+        return receive(self, context, timeout)
 
     monkeypatch.setattr(LcmRobot, "ReceiveFirstState", robot_says_hello)
     result = RunScenario(scenario, progress=False)
@@ -271,7 +272,7 @@ def test_a_run_starts_from_the_robot_and_holds_when_it_goes_quiet(monkeypatch):
     codes = log.status[:, 0].astype(int)
     assert codes[0] == Status.OK and codes[-1] == Status.NON_FINITE
     assert np.isnan(log.q[-1]).all() and np.isfinite(log.q[0]).all()
-    assert 1 <= result.simulations[0].hardware.robot.publisher.published <= 5
+    assert 1 <= result.simulations[0].hardware.publisher.published <= 5
     assert result.wall_time[0] >= 0.05  # paced at real time
     assert result.metrics["status_counts"]["non_finite"] >= 40  # the holds are reported
 

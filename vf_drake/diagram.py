@@ -90,7 +90,7 @@ class Simulation:
         log_layout: Signal name → its columns in ``logger``'s data (see :mod:`vf_drake.logs`).
         visualizer: The MeshcatVisualizer, or None.
         sim_plant: The dynamic plant, or None in kinematic and lcm modes.
-        hardware: The :class:`LcmHardware` in lcm mode, else None.
+        hardware: The robot's :class:`~vf_drake.robot_lcm.LcmRobot` in lcm mode, else None.
     """
 
     diagram: object
@@ -158,7 +158,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         # The measured state is NaN while stale: the simulated hand and the views follow the
         # command (finite always) instead.
         hardware, scene_graph, robot_state = _AddLcmRobot(builder, scenario, controller)
-        measured = hardware.robot.receiver.GetOutputPort("robot_state")
+        measured = hardware.receiver.GetOutputPort("robot_state")
         sim_plant = None
     else:
         robot_state, scene_graph, sim_plant = AddSimulatedRobot(
@@ -241,24 +241,9 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     )
 
 
-@dataclass
-class LcmHardware:
-    """A real robot over LCM (lcm mode).
-
-    Attributes:
-        lcm: The ``DrakeLcm``.
-        robot: The :class:`~vf_drake.robot_lcm.LcmRobot` systems.
-        first_state_timeout: How long to wait for its first state (s).
-    """
-
-    lcm: object
-    robot: object
-    first_state_timeout: float
-
-
 def _AddLcmRobot(builder, scenario, controller):
-    """The robot over LCM; returns (its :class:`LcmHardware`, a SceneGraph showing the scene at
-    the controller's command, the commanded state [q_cmd; 0] port)."""
+    """The robot over LCM; returns (its :class:`~vf_drake.robot_lcm.LcmRobot`, a SceneGraph
+    showing the scene at the controller's command, the commanded state [q_cmd; 0] port)."""
     from pydrake.lcm import DrakeLcm
 
     from vf_drake.robot_lcm import AddLcmRobot
@@ -277,27 +262,33 @@ def _AddLcmRobot(builder, scenario, controller):
         command_channel=config.command_channel,
         timeout=config.state_timeout or None,
     )
-    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    view_plant = MultibodyPlant(0.0)
-    view_plant.RegisterAsSourceForSceneGraph(scene_graph)
-    AddScene(view_plant, scenario, scene_graph=scene_graph)
-    n = view_plant.num_positions()
+    n = controller.problem.plant.num_positions()
     commanded = builder.AddNamedSystem("commanded_state", Multiplexer([n, n]))
     builder.Connect(
         controller.GetOutputPort("joint_position_command"), commanded.get_input_port(0)
     )
     still = builder.AddNamedSystem("commanded_state.velocity", ConstantVectorSource(np.zeros(n)))
     builder.Connect(still.get_output_port(), commanded.get_input_port(1))
+    scene_graph = _AddViewedScene(builder, scenario, commanded.get_output_port())
+    return robot, scene_graph, commanded.get_output_port()
+
+
+def _AddViewedScene(builder, scenario, state_port):
+    """A SceneGraph of the scenario's scene, its robot posed by ``state_port`` ([q; v]) alone
+    (no dynamics: the kinematic robot's and the real robot's view); returns the SceneGraph."""
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    view_plant = MultibodyPlant(0.0)
+    view_plant.RegisterAsSourceForSceneGraph(scene_graph)
+    AddScene(view_plant, scenario, scene_graph=scene_graph)
     to_pose = builder.AddNamedSystem(
         "robot_pose", MultibodyPositionToGeometryPose(view_plant, input_multibody_state=True)
     )
-    builder.Connect(commanded.get_output_port(), to_pose.get_input_port())
+    builder.Connect(state_port, to_pose.get_input_port())
     builder.Connect(
         to_pose.get_output_port(), scene_graph.get_source_pose_port(view_plant.get_source_id())
     )
-    robot.receiver.view_plant = view_plant  # keeps the plant alive as long as the diagram
-    hardware = LcmHardware(lcm, robot, config.first_state_timeout)
-    return hardware, scene_graph, commanded.get_output_port()
+    to_pose.view_plant = view_plant  # keeps the plant alive as long as the diagram
+    return scene_graph
 
 
 def AddSimulatedRobot(builder, scenario, command_port, n: int):
@@ -315,20 +306,9 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
         kinematic mode).
     """
     if scenario.plant.mode == "kinematic":
-        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-        view_plant = MultibodyPlant(0.0)
-        view_plant.RegisterAsSourceForSceneGraph(scene_graph)
-        AddScene(view_plant, scenario, scene_graph=scene_graph)
         robot = builder.AddNamedSystem("robot", KinematicRobot(n))
         builder.Connect(command_port, robot.GetInputPort("joint_state_command"))
-        to_pose = builder.AddNamedSystem(
-            "robot_pose", MultibodyPositionToGeometryPose(view_plant, input_multibody_state=True)
-        )
-        builder.Connect(robot.GetOutputPort("state"), to_pose.get_input_port())
-        builder.Connect(
-            to_pose.get_output_port(), scene_graph.get_source_pose_port(view_plant.get_source_id())
-        )
-        robot.view_plant = view_plant  # keeps the plant alive as long as the diagram
+        scene_graph = _AddViewedScene(builder, scenario, robot.GetOutputPort("state"))
         return robot.GetOutputPort("state"), scene_graph, None
 
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.plant.time_step)

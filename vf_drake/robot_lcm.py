@@ -197,15 +197,16 @@ def MakeRobotStateMessage(names, q, time: float) -> lcmt_robot_state:
 
 
 class LcmRobot(NamedTuple):
-    """The systems :func:`AddLcmRobot` adds."""
+    """The systems :func:`AddLcmRobot` adds, the state channel and the ``DrakeLcm`` they use."""
 
     subscriber: LcmSubscriberSystem
     receiver: LcmRobotStateReceiver
     publisher: LcmRobotCommandPublisher
     state_channel: str
+    lcm: object
 
-    def ReceiveFirstState(self, lcm, root_context, timeout: float = 1.0) -> np.ndarray:
-        """Handles ``lcm`` until a good state message has come, and puts it in the
+    def ReceiveFirstState(self, root_context, timeout: float = 1.0) -> np.ndarray:
+        """Handles the LCM until a good state message has come, and puts it in the
         subscriber's state in ``root_context`` (a message waits for the simulation's first
         step otherwise), so that ``Simulator.Initialize()`` starts from it.
 
@@ -218,7 +219,7 @@ class LcmRobot(NamedTuple):
         deadline = time.monotonic() + timeout
         context = self.subscriber.GetMyMutableContextFromRoot(root_context)
         while True:
-            lcm.HandleSubscriptions(10)
+            self.lcm.HandleSubscriptions(10)
             self.subscriber.ExecuteForcedEvents(context)  # the latest message into its state
             q = self.receiver.positions(self.subscriber.get_output_port().Eval(context))
             if q is not None and np.all(np.isfinite(q)):
@@ -285,4 +286,4 @@ def AddLcmRobot(
         controller.GetOutputPort("joint_position_command"),
         publisher.GetInputPort("joint_position_command"),
     )
-    return LcmRobot(subscriber, receiver, publisher, state_channel)
+    return LcmRobot(subscriber, receiver, publisher, state_channel, lcm)

@@ -199,8 +199,7 @@ def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> Trial
     interrupted = None
     try:
         if sim.hardware is not None:  # the controller starts from the robot's own state
-            hardware = sim.hardware
-            hardware.robot.ReceiveFirstState(hardware.lcm, context, hardware.first_state_timeout)
+            sim.hardware.ReceiveFirstState(context, scenario.plant.first_state_timeout)
         simulator.Initialize()
         t = 0.0
         while t < scenario.duration - 1e-12:
