@@ -141,7 +141,8 @@ class LcmRobotCommandPublisher(LeafSystem):
 
     A period's command is sent only if the measured q and q_cmd are finite and
     |q_cmd − q| ≤ ``max_step`` joint by joint; :attr:`published` and :attr:`withheld` count
-    the periods each way.
+    the periods each way (diagnostics on the system, not in the Context: a publish event cannot
+    write state; with one context per robot, as a bridge has).
 
     Args:
         lcm: The ``DrakeLcm`` to publish on.
