@@ -3,7 +3,6 @@
 import msgpack
 import numpy as np
 import pytest
-from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
@@ -22,36 +21,20 @@ from vf_drake.inputs.surgeon import HandOnHandle, SimulatedSurgeon
 from vf_drake.kinematics import TaskFrame
 from vf_drake.robot_systems import KinematicRobot
 from vf_drake.safety import Status
-from vf_drake.scenario import CheckScenario, LoadScenario, LoadScenarioText
+from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
 from vf_drake.tasks import MakeTask, TaskContext
 
-from scenario_tasks import STEADY_HAND_TOOL_TIP
-
-SCENARIOS = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
-V_INTENT = np.array([0.003, -0.002, 0.001])
-W_INTENT = np.array([0.0, 0.0, 0.2])
-
-# The tool tip follows the input freely; the hand has no aim error, wobble or drift, so its
-# deliberate twist is exactly the intent (tremor stays on).
-FREE_TASK = (
-    STEADY_HAND_TOOL_TIP
-    + f"""name: free
-task: !FixtureListTask
-  fixtures:
-    - {{type: FollowInput, name: follow, frame: tool_tip}}
-  velocity: {V_INTENT.tolist()}
-  angular_velocity: {W_INTENT.tolist()}
-surgeon: {{aim_error: 0.0, wobble: 0.0, drift_speed: 0.0}}
-duration: 1.6
-"""
+from free_task import (
+    V_INTENT,
+    W_INTENT,
+    assert_holds_then_resumes,
+    free_scenario,
+    joint_positions,
+    start,
 )
 
-
-def free_scenario():
-    scenario = LoadScenarioText(FREE_TASK)
-    CheckScenario(scenario)
-    return scenario
+SCENARIOS = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
 
 
 @pytest.mark.parametrize("source", INPUT_SOURCES)
@@ -96,34 +79,10 @@ def test_every_application_scenario_runs_with_every_input(name, source):
 # --------------------------------------------------------------- closed-loop holds
 
 
-def start(sim, scenario, seed=0):
-    """A Simulator of a built simulation, initialised as RunScenario does."""
-    context = sim.diagram.CreateDefaultContext()
-    sim.diagram.SetRandomContext(context, RandomGenerator(seed))
-    controller_context = sim.controller.GetMyMutableContextFromRoot(context)
-    sim.controller.SetInitialCommand(controller_context, sim.model.q0)
-    simulator = Simulator(sim.diagram, context)
-    simulator.Initialize()
-    return simulator
-
-
-def joint_positions(sim, simulator):
-    robot = sim.diagram.GetSubsystemByName("robot")
-    state = robot.GetOutputPort("state").Eval(robot.GetMyContextFromRoot(simulator.get_context()))
-    return state[: sim.model.plant.num_positions()].copy()
-
-
-def assert_holds_then_resumes(q_before_hold, q_during, q_after):
-    """q_during: positions sampled while invalid; they do not change. Then it moves again."""
-    for q in q_during[1:]:
-        np.testing.assert_array_equal(q, q_during[0])
-    assert np.linalg.norm(q_during[0] - q_before_hold) > 1e-6, "it was moving before"
-    assert np.linalg.norm(q_after - q_during[-1]) > 1e-6, "it moves again"
-
-
 def test_stale_lcm_master_holds_and_resumes():
     scenario = free_scenario()
     scenario.input.master.source = "lcm"
+    scenario.input.master.lcm_url = "memq://"
     scenario.input.master.timeout = 0.05
     sim = BuildSimulation(scenario, input_source="master")
     master = sim.diagram.GetSubsystemByName("input")

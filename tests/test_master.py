@@ -122,7 +122,9 @@ class LcmRig:
     """A MasterRobot fed by LCM on memq://, and a master that publishes at 100 Hz."""
 
     def __init__(self, config=None):
-        self.config = config or MasterConfig(source="lcm", scale=0.2, timeout=0.05)
+        self.config = config or MasterConfig(
+            source="lcm", lcm_url="memq://", scale=0.2, timeout=0.05
+        )
         self.lcm = DrakeLcm("memq://")
         builder = DiagramBuilder()
         self.master = builder.AddSystem(MasterRobot(self.config, period=H))

@@ -30,7 +30,6 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
-from vf_drake.errors import ScenarioError
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
@@ -244,20 +243,14 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
 def _AddLcmRobot(builder, scenario, controller):
     """The robot over LCM; returns (its :class:`~vf_drake.robot_lcm.LcmRobot`, a SceneGraph
     showing the scene at the controller's command, the commanded state [q_cmd; 0] port)."""
-    from pydrake.lcm import DrakeLcm
-
+    from vf_drake.lcm_bus import OpenLcm
     from vf_drake.robot_lcm import AddLcmRobot
 
     config = scenario.plant
-    try:
-        lcm = DrakeLcm(config.lcm_url) if config.lcm_url else DrakeLcm()
-    except RuntimeError as e:  # a bad URL, or no multicast route
-        url = config.lcm_url or "Drake's default"
-        raise ScenarioError(f"field 'plant.lcm_url': cannot open LCM at {url}: {e}") from None
     robot = AddLcmRobot(
         builder,
         controller,
-        lcm,
+        OpenLcm(config.lcm_url, "plant.lcm_url"),
         state_channel=config.state_channel,
         command_channel=config.command_channel,
         timeout=config.state_timeout or None,

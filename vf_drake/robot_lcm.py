@@ -34,6 +34,7 @@ from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
 from vf_drake.errors import FixtureError
 from vf_drake.kinematics import joint_names
+from vf_drake.lcm_bus import MessageFreshness
 
 #: Default channels.
 STATE_CHANNEL, COMMAND_CHANNEL = "VF_ROBOT_STATE", "VF_ROBOT_COMMAND"
@@ -80,9 +81,14 @@ class LcmRobotStateReceiver(LeafSystem):
         self._message = self.DeclareAbstractInputPort(
             "message", AbstractValue.Make(lcmt_robot_state())
         )
-        # [the last utime seen (µs), the diagram time it first appeared (s)].
-        self._seen = self.DeclareDiscreteState(np.array([-1.0, -math.inf]))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Record)
+        # The subscriber's default message has no joints: no state has come.
+        self._freshness = MessageFreshness(
+            self,
+            self._message,
+            lambda message: message.utime if message.num_joints else None,
+            period=period,
+            timeout=self.timeout,
+        )
         self.DeclareVectorOutputPort("robot_state", 2 * n, self._CalcState)
         self.DeclareVectorOutputPort("state_time", 1, self._CalcTime)
 
@@ -100,21 +106,9 @@ class LcmRobotStateReceiver(LeafSystem):
         values = message.joint_position
         return np.array([values[index[name]] for name in self.joint_names], dtype=float)
 
-    def _fresh(self, context, message) -> bool:
-        last, since = context.get_discrete_state(self._seen).value()
-        if message.utime != last:
-            return message.num_joints > 0  # a new message (the default one has no joints)
-        return context.get_time() - since <= self.timeout
-
-    def _Record(self, context, discrete_state):
-        message = self._message.Eval(context)
-        seen = discrete_state.get_mutable_value(self._seen)
-        if message.utime != seen[0]:
-            seen[:] = (message.utime, context.get_time())
-
     def _CalcState(self, context, output: BasicVector):
         message = self._message.Eval(context)
-        q = self.positions(message) if self._fresh(context, message) else None
+        q = self.positions(message) if self._freshness.fresh(context, message) else None
         value = output.get_mutable_value()
         n = len(self.joint_names)
         value[:n] = q if q is not None else math.nan

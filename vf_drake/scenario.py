@@ -23,14 +23,12 @@ from vf_drake.checks import non_negative, positive, vector
 from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
+from vf_drake.lcm_bus import lcm_url
 from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
 
 PLANT_MODES = ("kinematic", "dynamic", "lcm")
-
-#: LCM's providers (the scheme of an LCM URL).
-LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
 
 #: Largest scenario file read (bytes): a scenario is a few kB; a bigger file is refused unread.
 MAX_SCENARIO_BYTES = 1 << 20
@@ -269,14 +267,7 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     for name in ("state_channel", "command_channel"):
         if not getattr(scenario.plant, name):
             fail(f"plant.{name}", "an LCM channel name is needed")
-    scheme = scenario.plant.lcm_url.partition("://")[0]
-    if scenario.plant.lcm_url and scheme not in LCM_PROVIDERS:
-        # LCM answers an unknown provider with a message and an LCM that never delivers.
-        fail(
-            "plant.lcm_url",
-            f"its scheme must be {format_choices(LCM_PROVIDERS)} (udpm://239.255.76.67:7667, "
-            f"say); got {scenario.plant.lcm_url!r}",
-        )
+    lcm_url(fail, "plant.lcm_url", scenario.plant.lcm_url)
     if not isinstance(scenario.trials, int) or not 1 <= scenario.trials <= 1000:
         fail("trials", f"must be an integer from 1 to 1000; got {scenario.trials!r}")
     if not isinstance(scenario.seed, int) or scenario.seed < 0:

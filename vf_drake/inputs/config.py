@@ -2,12 +2,14 @@
 
 from dataclasses import dataclass, field
 
-from vf_drake.checks import non_negative, positive, vector
+from vf_drake.checks import choice, non_negative, positive, vector
 from vf_drake.errors import format_choices
+from vf_drake.lcm_bus import lcm_url
 
 #: The values of ``--input`` and of a scenario's ``input.source``.
 INPUT_SOURCES = ("script", "force", "joystick", "master")
 MASTER_SOURCES = ("simulated", "lcm")
+FORCE_SOURCES = ("simulated", "lcm")
 JOYSTICK_DRIVERS = ("surgeon", "gamepad")
 
 
@@ -20,6 +22,9 @@ class ForceSensorConfig:
     defaults suit an ATI Nano43 (SI-36-0.5) on a tool handle.
 
     Attributes:
+        source: ``"simulated"`` (the simulated surgeon's hand pushes on a simulated sensor) or
+            ``"lcm"`` (a real sensor's readings, ``lcmt_force_torque`` in its own axes, from
+            LCM: see :mod:`vf_drake.inputs.force_torque_lcm`).
         sensor_frame: The plant frame of the F/T sensor (its origin is where the wrench is
             measured, its axes those of the reading).
         admittance_linear: Desired speed per newton of handle force ((m/s)/N).
@@ -40,8 +45,17 @@ class ForceSensorConfig:
         force_range: Largest force magnitude per axis the sensor reads (N); beyond it the
             reading is saturated and the input invalid (the robot holds).
         torque_range: Largest torque magnitude per axis the sensor reads (N·m), likewise.
+        payload_mass: Mass of what hangs on the sensor's tool side, the handle (kg): its
+            weight, which turns with the sensor, is taken off every reading (and added to the
+            simulated sensor's), so that a tilted handle does not read as a push.
+        payload_com: The payload's centre of mass in the sensor frame (m), shape (3,).
+        lcm_url: With ``source: lcm``, the LCM URL; empty for Drake's default (UDP multicast).
+        channel: With ``source: lcm``, the channel of the readings.
+        timeout: With ``source: lcm``, a reading whose timestamp has not changed for longer
+            than this (s) is stale: the input is invalid and the robot holds.
     """
 
+    source: str = "simulated"
     sensor_frame: str = "ft_sensor"
     admittance_linear: float = 0.004
     admittance_angular: float = 5.0
@@ -56,6 +70,11 @@ class ForceSensorConfig:
     dead_band: float = 0.0
     force_range: float = 36.0
     torque_range: float = 0.5
+    payload_mass: float = 0.0
+    payload_com: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    lcm_url: str = ""
+    channel: str = "VF_FORCE_TORQUE"
+    timeout: float = 0.01
 
 
 @dataclass
@@ -111,7 +130,8 @@ class MasterConfig:
         angular_scale: Slave rotation per unit of master rotation.
         world_from_master_rpy: Roll, pitch, yaw (rad) of the master's base frame in the
             world: master increments are re-expressed by it (e.g. to align with the camera).
-        lcm_url: The LCM URL (``memq://`` in tests).
+        lcm_url: The LCM URL; empty for Drake's default (UDP multicast, what a real master's
+            bridge publishes on); ``memq://`` for one process (tests).
         channel: The LCM channel carrying the master pose (``lcmt_drake_signal``, see
             :mod:`vf_drake.inputs.master`).
         timeout: Poses older than this (s) make the input stale.
@@ -122,7 +142,7 @@ class MasterConfig:
     scale: float = 0.2
     angular_scale: float = 1.0
     world_from_master_rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    lcm_url: str = "memq://"
+    lcm_url: str = ""
     channel: str = "VF_MASTER_POSE"
     timeout: float = 0.1
     clutch: bool = True
@@ -142,6 +162,7 @@ class InputConfig:
         if self.source not in INPUT_SOURCES:
             fail("input.source", f"must be {format_choices(INPUT_SOURCES)}; got {self.source!r}")
         f = self.force
+        choice(fail, "input.force.source", f.source, FORCE_SOURCES)
         if not f.sensor_frame:
             fail("input.force.sensor_frame", "must name the F/T sensor's frame")
         for name in (
@@ -151,14 +172,18 @@ class InputConfig:
             "cutoff_hz",
             "force_range",
             "torque_range",
+            "timeout",
         ):
             positive(fail, f"input.force.{name}", getattr(f, name))
         if isinstance(f.filter_order, bool) or f.filter_order not in (1, 2, 3, 4):
             fail("input.force.filter_order", f"must be 1 to 4; got {f.filter_order!r}")
-        for name in ("force_noise", "torque_noise", "dead_band"):
+        for name in ("force_noise", "torque_noise", "dead_band", "payload_mass"):
             non_negative(fail, f"input.force.{name}", getattr(f, name))
-        for name in ("force_bias", "torque_bias"):
+        for name in ("force_bias", "torque_bias", "payload_com"):
             vector(fail, f"input.force.{name}", getattr(f, name))
+        lcm_url(fail, "input.force.lcm_url", f.lcm_url)
+        if not f.channel:
+            fail("input.force.channel", "must name an LCM channel")
         j = self.joystick
         if j.driven_by not in JOYSTICK_DRIVERS:
             fail(
@@ -199,6 +224,7 @@ class InputConfig:
         for name in ("scale", "angular_scale", "timeout"):
             positive(fail, f"input.master.{name}", getattr(m, name))
         vector(fail, "input.master.world_from_master_rpy", m.world_from_master_rpy)
+        lcm_url(fail, "input.master.lcm_url", m.lcm_url)
         if not m.channel:
             fail("input.master.channel", "must name an LCM channel")
 

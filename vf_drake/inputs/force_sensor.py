@@ -1,17 +1,20 @@
 """ForceSensor: cooperative ("steady hand") admittance control from the handle's F/T sensor.
 
 The paper's robot reads the surgeon's hand through an ATI Nano43 6-axis F/T sensor on the tool
-handle (§22.4). Here the sensor reads the wrench applied at its frame S, with Gaussian noise and
-a constant bias in its own axes; it is zeroed (tared) at start with the hand off the handle;
+handle (§22.4). A simulated sensor reads the wrench applied at its frame S, with Gaussian noise
+and a constant bias in its own axes; a real one sends its readings over LCM
+(:mod:`vf_drake.inputs.force_torque_lcm`). Either way the payload's weight (the handle's, which
+turns with the sensor) is taken off, the sensor is zeroed (tared) with the hand off the handle,
 an admittance maps the reading to the handle's spatial velocity, which is shifted to the task's
-command frame C; and a Butterworth low-pass filter removes physiological tremor (8–12 Hz)
+command frame C, and a Butterworth low-pass filter removes physiological tremor (8–12 Hz)
 before the command reaches the controller.
 
 ::
 
-    wrench ──────▶ reading: R_SW, + bias + noise − tare, ──▶ Butterworth ──▶ user_input
-    robot_state ──▶          admittance, shift to C      └─ valid ───────▶ user_input_valid
-    RandomSource ─▶ (unit Gaussian, one sample per period)
+    wrench ──────▶ reading: R_SW, + bias + noise,       ──▶ Butterworth ──▶ user_input
+    RandomSource ─▶ − payload weight − tare, admittance, └─ valid ───────▶ user_input_valid
+    robot_state ──▶ shift to C
+                   (a real sensor: reading, reading_valid in place of wrench and noise)
 """
 
 import math
@@ -67,37 +70,56 @@ class ForceSensorReading(LeafSystem):
 
         name: ForceSensorReading
         input_ports:
-        - wrench
+        - wrench (simulated)
+        - noise (simulated)
+        - reading (lcm)
+        - reading_valid (lcm)
         - robot_state
-        - noise
         output_ports:
         - measured_wrench
         - desired_twist
         - valid
 
-    Input ports:
+    Input ports, with a simulated sensor (``config.source`` ``"simulated"``):
         wrench: The wrench applied at the sensor origin, [τ; f] in world axes (N·m, N), size 6.
-        robot_state: True [q; v] of the robot, size 2n (the sensor's and C's poses).
         noise: Unit Gaussian samples, size 6 (scaled by the noise standard deviations).
 
+    Input ports, with a real sensor (``"lcm"``, see
+    :mod:`~vf_drake.inputs.force_torque_lcm`):
+        reading: The sensor's raw reading, [τ; f] in sensor axes (N·m, N), size 6.
+        reading_valid: 1 while the reading is fresh, else 0; size 1.
+
+    Input ports, both:
+        robot_state: True [q; v] of the robot, size 2n (the sensor's and C's poses).
+
     Output ports:
-        measured_wrench: What the sensor reports, [τ; f] in sensor axes (N·m, N), size 6: the
-            applied wrench plus bias and noise, minus the tare.
+        measured_wrench: The hand's wrench as the sensor reads it, [τ; f] in sensor axes
+            (N·m, N), size 6: the raw reading (applied wrench plus bias and noise, simulated)
+            less the payload's weight and the tare.
         desired_twist: The admittance's spatial velocity of the command frame, [ω; v] in world
             (rad/s, m/s), size 6; zero while the reading is invalid.
-        valid: 1 while the reading is finite and within the sensor's range, else 0; size 1.
+        valid: 1 while the sensor is tared and its reading fresh, finite and within the
+            sensor's range, else 0; size 1.
 
-    The tare (the reading with the hand off the handle at t = 0: bias plus that sample's noise)
-    is latched by an initialization event.
+    The tare is the reading with the hand off the handle: a simulated sensor's at t = 0 (bias
+    plus that sample's noise), latched by an initialization event; a real sensor's first
+    good reading, latched by the update every ``period`` (the output is invalid until then).
+
+    Args:
+        plant: The controller's plant (its gravity weighs the payload).
+        command_frame: The task's command frame C.
+        config: A :class:`~vf_drake.inputs.config.ForceSensorConfig`.
+        period: The sensor's sample period (s).
     """
 
-    def __init__(self, plant, command_frame: TaskFrame, config: ForceSensorConfig):
+    def __init__(self, plant, command_frame: TaskFrame, config: ForceSensorConfig, period: float):
         super().__init__()
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
         self._sensor = FramePlacement(plant, TaskFrame("ft_sensor", config.sensor_frame))
         self._command = FramePlacement(plant, command_frame)
         self._n = plant.num_positions()
+        self._real = config.source == "lcm"
         self._bias = np.r_[config.torque_bias, config.force_bias].astype(float)
         self._sigma = np.r_[[config.torque_noise] * 3, [config.force_noise] * 3]
         self._k_w = config.admittance_angular
@@ -106,43 +128,84 @@ class ForceSensorReading(LeafSystem):
         self._torque_dead_band = config.dead_band * 0.01
         self._range = np.r_[[config.torque_range] * 3, [config.force_range] * 3]
         self._tare_enabled = config.tare
+        # The payload's weight (N, world) and centre of mass (m, sensor axes); None if weightless.
+        self._weight_W = None
+        if config.payload_mass > 0:
+            self._weight_W = config.payload_mass * plant.gravity_field().gravity_vector()
+        self._p_SCm = np.asarray(config.payload_com, dtype=float)
 
-        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        if self._real:
+            self._reading = self.DeclareVectorInputPort("reading", 6)
+            self._reading_valid = self.DeclareVectorInputPort("reading_valid", 1)
+        else:
+            self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
-        self._noise = self.DeclareVectorInputPort("noise", 6)
-        self._tare = self.DeclareDiscreteState(6)
+        if not self._real:
+            self._noise = self.DeclareVectorInputPort("noise", 6)
+        # [tare (6); 1 once tared].
+        self._tare = self.DeclareDiscreteState(7)
         self.DeclareVectorOutputPort("measured_wrench", 6, self._CalcMeasured)
         self.DeclareVectorOutputPort("desired_twist", 6, self._CalcTwist)
         self.DeclareVectorOutputPort("valid", 1, self._CalcValid)
         self.DeclareInitializationDiscreteUpdateEvent(self._Tare)
+        if self._real:
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Tare)
+
+    def _payload_S(self, R_WS):
+        """The payload's weight as the sensor feels it, [τ; f] in sensor axes (N·m, N)."""
+        f_S = R_WS.T @ self._weight_W
+        return twist(cross3(self._p_SCm, f_S), f_S)
 
     def _Tare(self, context, discrete_state):
-        offset = self._bias + self._sigma * self._noise.Eval(context)
-        discrete_state.get_mutable_vector(self._tare).SetFromVector(
-            offset if self._tare_enabled else np.zeros(6)
-        )
+        tare = discrete_state.get_mutable_value(self._tare)
+        if tare[6] == 1.0:
+            return
+        if not self._tare_enabled:
+            tare[:] = 0.0
+        elif self._real:
+            compensated, _, good = self._compensated(context)
+            if not good:
+                return  # no good reading yet: try again next period
+            tare[:6] = compensated
+        else:  # the simulated hand is off the handle at t = 0: the reading's offset alone
+            tare[:6] = self._bias + self._sigma * self._noise.Eval(context)
+        tare[6] = 1.0
 
-    def _measure(self, context):
-        """Returns (measured wrench in sensor axes, R_WS) at the context's state."""
+    def _compensated(self, context):
+        """(the reading less the payload's weight in sensor axes, R_WS, whether the raw reading
+        is good: fresh, finite and within range) at the context's state."""
         self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
         R_WS = self._sensor.X_WF(self._plant_context).rotation().matrix()
-        W = self._wrench.Eval(context)
-        measured = twist(R_WS.T @ W[:3], R_WS.T @ W[3:])
-        measured += self._bias + self._sigma * self._noise.Eval(context)
-        return measured - context.get_discrete_state(self._tare).value(), R_WS
+        if self._real:
+            raw = np.array(self._reading.Eval(context))
+            fresh = self._reading_valid.Eval(context)[0] >= 0.5
+        else:
+            W = self._wrench.Eval(context)
+            raw = twist(R_WS.T @ W[:3], R_WS.T @ W[3:])
+            if self._weight_W is not None:
+                raw += self._payload_S(R_WS)  # the simulated handle weighs on the sensor too
+            raw += self._bias + self._sigma * self._noise.Eval(context)
+            fresh = True
+        good = bool(fresh and np.all(np.isfinite(raw)) and np.all(np.abs(raw) <= self._range))
+        if self._weight_W is not None:
+            raw -= self._payload_S(R_WS)
+        return raw, R_WS, good
 
-    def _valid(self, measured) -> bool:
-        return bool(np.all(np.isfinite(measured)) and np.all(np.abs(measured) <= self._range))
+    def _measure(self, context):
+        """Returns (measured wrench in sensor axes, R_WS, valid) at the context's state."""
+        compensated, R_WS, good = self._compensated(context)
+        tare = context.get_discrete_state(self._tare).value()
+        return compensated - tare[:6], R_WS, good and tare[6] == 1.0
 
     def _CalcMeasured(self, context, output: BasicVector):
         output.SetFromVector(self._measure(context)[0])
 
     def _CalcValid(self, context, output: BasicVector):
-        output.SetFromVector([1.0 if self._valid(self._measure(context)[0]) else 0.0])
+        output.SetFromVector([1.0 if self._measure(context)[2] else 0.0])
 
     def _CalcTwist(self, context, output: BasicVector):
-        measured, R_WS = self._measure(context)
-        if not self._valid(measured):
+        measured, R_WS, valid = self._measure(context)
+        if not valid:
             # Zero, not NaN: the filter downstream must stay finite through a dropout.
             output.SetFromVector(np.zeros(6))
             return
@@ -163,26 +226,35 @@ class ForceSensor(Diagram):
 
         name: ForceSensor
         input_ports:
-        - wrench
+        - wrench (simulated)
+        - reading (lcm)
+        - reading_valid (lcm)
         - robot_state
         output_ports:
         - user_input
         - user_input_valid
         - measured_wrench
 
-    Input ports:
+    Input ports, with a simulated sensor (``config.source`` ``"simulated"``):
         wrench: The wrench the hand applies at the sensor frame's origin, [τ; f] in world axes
-            (N·m, N), size 6 (e.g. :class:`~vf_drake.inputs.surgeon.HandOnHandle`'s output,
-            or a real sensor's reading re-expressed in world).
+            (N·m, N), size 6 (e.g. :class:`~vf_drake.inputs.surgeon.HandOnHandle`'s output).
+
+    Input ports, with a real sensor (``"lcm"``; :func:`~vf_drake.inputs.force_torque_lcm.\
+AddLcmForceTorque` connects them):
+        reading: The sensor's raw reading, [τ; f] in sensor axes (N·m, N), size 6.
+        reading_valid: 1 while the reading is fresh, else 0; size 1.
+
+    Input ports, both:
         robot_state: True [q; v] of the robot, size 2n.
 
     Output ports:
         user_input: The desired spatial velocity of the task's command frame, [ω; v] in world
             (rad/s, m/s), size 6: ω = k_ω τ and v = k_v f + ω × p_SC (admittance at the handle,
             shifted to C), low-pass filtered (Butterworth, ``cutoff_hz``).
-        user_input_valid: 1 while the reading is finite and within range, else 0 (the robot
-            holds), size 1.
-        measured_wrench: The sensor's reading, [τ; f] in sensor axes, tared (N·m, N), size 6.
+        user_input_valid: 1 while the sensor is tared and the reading fresh, finite and within
+            range, else 0 (the robot holds), size 1.
+        measured_wrench: The hand's wrench as read, [τ; f] in sensor axes, less the payload's
+            weight and the tare (N·m, N), size 6.
 
     The sensor samples, and the filter runs, once per ``period`` (``config.sample_period`` in
     a scenario), whatever the control period.
@@ -205,17 +277,21 @@ class ForceSensor(Diagram):
         self.config = config
         builder = DiagramBuilder()
         reading = builder.AddNamedSystem(
-            "reading", ForceSensorReading(plant, command_frame, config)
+            "reading", ForceSensorReading(plant, command_frame, config, period)
         )
-        noise = builder.AddNamedSystem(
-            "noise", RandomSource(RandomDistribution.kGaussian, 6, period)
-        )
+        if config.source == "lcm":
+            builder.ExportInput(reading.GetInputPort("reading"), "reading")
+            builder.ExportInput(reading.GetInputPort("reading_valid"), "reading_valid")
+        else:
+            noise = builder.AddNamedSystem(
+                "noise", RandomSource(RandomDistribution.kGaussian, 6, period)
+            )
+            builder.Connect(noise.get_output_port(), reading.GetInputPort("noise"))
+            builder.ExportInput(reading.GetInputPort("wrench"), "wrench")
         tremor_filter = builder.AddNamedSystem(
             "tremor_filter", TremorFilter(config.cutoff_hz, config.filter_order, period)
         )
-        builder.Connect(noise.get_output_port(), reading.GetInputPort("noise"))
         builder.Connect(reading.GetOutputPort("desired_twist"), tremor_filter.get_input_port())
-        builder.ExportInput(reading.GetInputPort("wrench"), "wrench")
         builder.ExportInput(reading.GetInputPort("robot_state"), "robot_state")
         builder.ExportOutput(tremor_filter.get_output_port(), "user_input")
         builder.ExportOutput(reading.GetOutputPort("valid"), "user_input_valid")

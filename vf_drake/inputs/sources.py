@@ -8,7 +8,9 @@ controller holds while it is 0). The simulated surgeon drives each device the wa
 source     what the surgeon's hand does (systems added, by name)
 =========  ================================================================================
 script     its twist is the input, always valid: an ideal device (``input``)
-force      pushes on the instrumented handle (``surgeon_hand`` → F/T ``input``)
+force      pushes on the instrumented handle (``surgeon_hand`` → F/T ``input``), or a
+           real F/T sensor publishes its readings on LCM (``force_lcm``, ``source: lcm``;
+           the ``DrakeLcm`` is the ``input`` system's ``lcm`` attribute)
 joystick   holds the stick (``surgeon_hand`` → ``input``), or a person moves the gamepad
            in Meshcat (``driven_by: gamepad``); the joystick also drives ``relax``
 master     moves a motion-scaled master (``surgeon_hand`` → ``master_device`` → ``input``),
@@ -17,17 +19,18 @@ master     moves a motion-scaled master (``surgeon_hand`` → ``master_device`` 
 =========  ================================================================================
 """
 
-from pydrake.lcm import DrakeLcm
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import INPUT_SOURCES
 from vf_drake.inputs.force_sensor import ForceSensor
+from vf_drake.inputs.force_torque_lcm import AddLcmForceTorque
 from vf_drake.inputs.joystick import Joystick
 from vf_drake.inputs.master import AddLcmMaster, MasterRobot, SimulatedMasterDevice
 from vf_drake.inputs.surgeon import HandOnHandle, HandOnJoystick, HandOnMaster
 from vf_drake.kinematics import TaskFrame
+from vf_drake.lcm_bus import OpenLcm
 
 
 def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state, *, meshcat, seed):
@@ -66,6 +69,23 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
         sensor = builder.AddNamedSystem(
             "input", ForceSensor(plant, task.command_frame(), f, period=f.sample_period)
         )
+        builder.Connect(robot_state, sensor.GetInputPort("robot_state"))
+        if f.source == "lcm":
+            # Kept on the system: tests and in-process bridges publish here.
+            sensor.lcm = OpenLcm(f.lcm_url, "input.force.lcm_url")
+            AddLcmForceTorque(
+                builder,
+                sensor,
+                sensor.lcm,
+                channel=f.channel,
+                period=f.sample_period,
+                timeout=f.timeout,
+            )
+            return (
+                sensor.GetOutputPort("user_input"),
+                sensor.GetOutputPort("user_input_valid"),
+                None,
+            )
         hand = builder.AddNamedSystem(
             "surgeon_hand",
             HandOnHandle(
@@ -79,7 +99,6 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
         builder.Connect(surgeon.GetOutputPort("twist"), hand.GetInputPort("twist"))
         builder.Connect(robot_state, hand.GetInputPort("robot_state"))
         builder.Connect(hand.GetOutputPort("wrench"), sensor.GetInputPort("wrench"))
-        builder.Connect(robot_state, sensor.GetInputPort("robot_state"))
         return sensor.GetOutputPort("user_input"), sensor.GetOutputPort("user_input_valid"), None
 
     if source == "joystick":
@@ -113,7 +132,8 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
     m = config.master
     master = builder.AddNamedSystem("input", MasterRobot(m, period=h))
     if m.source == "lcm":
-        master.lcm = DrakeLcm(m.lcm_url)  # kept on the system: tests and bridges publish here
+        # Kept on the system: tests and in-process bridges publish here.
+        master.lcm = OpenLcm(m.lcm_url, "input.master.lcm_url")
         AddLcmMaster(builder, master, master.lcm)
     else:
         R_WB = RotationMatrix(RollPitchYaw(m.world_from_master_rpy)).matrix()

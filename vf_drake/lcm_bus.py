@@ -1,0 +1,90 @@
+"""What every LCM connection shares: the URL check, opening the bus, and message freshness.
+
+A real robot (:mod:`vf_drake.robot_lcm`), a real master and a real F/T sensor
+(:mod:`vf_drake.inputs`) all come in over LCM. Each names its URL in the scenario, is opened by
+:func:`OpenLcm` (a bad URL fails with one line naming the field), and ages its messages with a
+:class:`MessageFreshness`: a message whose stamp has not changed for longer than a timeout is
+stale, and its reader reports it invalid so that the controller holds.
+"""
+
+import math
+
+import numpy as np
+
+#: The LCM providers a URL may name (``udpm://239.255.76.67:7667``, ``memq://``, ...).
+LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
+
+
+def lcm_url(fail, name: str, value: str) -> None:
+    """An LCM URL with a known provider, or empty (Drake's default, UDP multicast).
+
+    LCM answers an unknown provider with a message on stderr and a bus that never delivers:
+    checked here so that a typo fails on load.
+    """
+    from vf_drake.errors import format_choices
+
+    if not isinstance(value, str) or (value and value.partition("://")[0] not in LCM_PROVIDERS):
+        fail(
+            name,
+            f"its scheme must be {format_choices(LCM_PROVIDERS)} (udpm://239.255.76.67:7667, "
+            f"say); got {value!r}",
+        )
+
+
+def OpenLcm(url: str, field_name: str):
+    """A ``DrakeLcm`` on ``url`` (empty: Drake's default).
+
+    Raises:
+        ScenarioError: The bus cannot be opened (a bad URL, or no multicast route); the
+            message names ``field_name``.
+    """
+    from pydrake.lcm import DrakeLcm
+
+    from vf_drake.errors import ScenarioError
+
+    try:
+        return DrakeLcm(url) if url else DrakeLcm()
+    except RuntimeError as e:
+        where = url or "Drake's default"
+        raise ScenarioError(f"field '{field_name}': cannot open LCM at {where}: {e}") from None
+
+
+class MessageFreshness:
+    """Whether the latest message on a system's input is fresh: its stamp changed lately.
+
+    Declares on ``system`` one discrete state, [the last stamp seen, the diagram time it first
+    appeared (s)], and a periodic update that records it. A message is fresh when its stamp
+    differs from the recorded one (it arrived since the last record) or appeared at most
+    ``timeout`` ago.
+
+    Args:
+        system: The LeafSystem reading the messages (in its constructor).
+        message_port: Its abstract input port of the latest message.
+        stamp: ``stamp(message)``: the message's sender time (any unit), or None for the
+            subscriber's default message (none has arrived).
+        period: How often the stamp is recorded (s).
+        timeout: The staleness timeout (s of diagram time), finite and > 0.
+    """
+
+    def __init__(self, system, message_port, stamp, *, period: float, timeout: float):
+        self._port = message_port
+        self._stamp = stamp
+        self.timeout = float(timeout)
+        self._seen = system.DeclareDiscreteState(np.array([math.nan, -math.inf]))
+        system.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Record)
+
+    def fresh(self, context, message) -> bool:
+        """Whether ``message`` (the port's value in ``context``) is fresh."""
+        value = self._stamp(message)
+        if value is None:
+            return False
+        last, since = context.get_discrete_state(self._seen).value()
+        if value != last:
+            return True
+        return context.get_time() - since <= self.timeout
+
+    def _Record(self, context, discrete_state):
+        value = self._stamp(self._port.Eval(context))
+        seen = discrete_state.get_mutable_value(self._seen)
+        if value is not None and value != seen[0]:
+            seen[:] = (value, context.get_time())
