@@ -1,4 +1,4 @@
-"""The ``vf-drake`` command line: simulate scenarios, list them, benchmark.
+"""The ``vf-drake`` command line: simulate scenarios, list them, benchmark, stand in for a robot.
 
 Errors the user can fix (a bad scenario file, an unknown model frame, a bad option) print one
 line and exit with status 2; they never print a traceback.
@@ -6,10 +6,11 @@ line and exit with status 2; they never print a traceback.
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
-from vf_drake.errors import VfDrakeError
+from vf_drake.errors import ScenarioError, VfDrakeError
 from vf_drake.inputs.config import INPUT_SOURCES
 
 #: Where the shipped scenarios live.
@@ -66,6 +67,20 @@ def _parser():
     simulate.add_argument("--plot", metavar="FILE.png", help="write the error-profile figure")
     simulate.add_argument("--quiet", action="store_true", help="print no table")
     simulate.set_defaults(run=_simulate)
+
+    driver = sub.add_parser(
+        "robot-driver",
+        help="run a scenario's simulated robot behind LCM, for `simulate --plant lcm` to drive",
+    )
+    driver.add_argument("scenario", help="a scenario YAML file, or the name of a shipped one")
+    driver.add_argument(
+        "--plant",
+        choices=("dynamic", "kinematic"),  # robot_driver.DRIVER_PLANT_MODES (a test checks)
+        default="dynamic",
+        help="the simulated robot (default dynamic: the PD-servoed MultibodyPlant)",
+    )
+    driver.add_argument("--duration", type=float, help="seconds to run (default: until Ctrl-C)")
+    driver.set_defaults(run=_robot_driver)
 
     listing = sub.add_parser("list", help="list the shipped scenarios")
     listing.set_defaults(run=_list)
@@ -134,9 +149,29 @@ def _simulate(args) -> int:
         Path(args.metrics).write_text(json.dumps(result.metrics, indent=2) + "\n")
     if args.plot:
         sim = result.simulations[0]
-        sim.task.plot(result.logs, Kinematics(sim.model.plant), args.plot)
+        read = [log.robot_read() for log in result.logs]  # a real robot's unread ticks: NaN
+        sim.task.plot(read, Kinematics(sim.model.plant), args.plot)
     if not args.quiet:
         print(FormatMetrics(result.metrics))
+    return 0
+
+
+def _robot_driver(args) -> int:
+    from vf_drake.robot_driver import RunRobotDriver
+    from vf_drake.scenario import LoadScenario
+
+    scenario = LoadScenario(ScenarioPath(args.scenario))
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError(f"--duration must be > 0 s; got {args.duration:g}")
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt  # SIGTERM stops the driver as Ctrl-C does: it reports
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        RunRobotDriver(scenario, plant_mode=args.plant, duration=args.duration)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

@@ -20,7 +20,9 @@ STATUS_FIELDS = (
     "solver_called",
     "bound_active",
 )
-#: Where the status state keeps the hold latch and the time of the last tick.
+#: Where each tick's step may start (the ``step_from`` argument).
+STEP_FROM = ("measured", "command")
+
 # The clock state: the hold latch and the time of the last tick (−1: none).
 _LATCH, _LAST_TICK = 0, 1
 
@@ -83,6 +85,16 @@ class VirtualFixtureController(LeafSystem):
     faster than ``safety.max_joint_jump_factor`` × its rate limit) latches the last commanded
     position instead, so a spike is never commanded.
 
+    Where each step starts (``step_from``): the paper's controller solves at the measured q and
+    commands q + Δq, which is exact for a robot that reaches each command within the period (a
+    simulated servo). A real robot's state reaches the controller some L ticks after the
+    command it answers (transport, the driver's cycle, the servo's lag); stepping from that
+    stale q, the tool moves at about 1/L of the speed asked. With ``"command"`` each step starts
+    where the last command sent the robot and is solved there, so the fixtures hold along the
+    commanded motion and the robot follows it at full speed; whenever a joint's reading is more
+    than ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind), the
+    step starts from the measured q again. A non-finite or jumping reading holds either way.
+
     Args:
         plant: The controlled robot's finalized MultibodyPlant (see
             :class:`~vf_drake.problem.VirtualFixtureProblem`).
@@ -92,6 +104,9 @@ class VirtualFixtureController(LeafSystem):
             sampled servo that takes the set-point at t and acts until t + δ should get the
             set-point for t + δ (δ = its sample period, e.g. the dynamic plant's time step; h
             for a robot that samples once per period). 0 gives the set-point for t itself.
+        step_from: ``"measured"`` (the default) or ``"command"`` (see above).
+        resync_steps: With ``step_from="command"``, the largest |reading − command| per joint,
+            in steps of its rate limit × h, before the step restarts from the reading; > 0.
         **problem_kwargs: ``joint_limits``, ``command_frame``, ``solver``,
             ``solver_options``, ``safety``, ``diagram`` — see
             :class:`~vf_drake.problem.VirtualFixtureProblem`.
@@ -105,6 +120,8 @@ class VirtualFixtureController(LeafSystem):
         phases=None,
         control_period: float,
         setpoint_lead: float = 0.0,
+        step_from: str = "measured",
+        resync_steps: float = 3.0,
         **problem_kwargs,
     ):
         super().__init__()
@@ -114,7 +131,12 @@ class VirtualFixtureController(LeafSystem):
             raise FixtureError(
                 f"setpoint_lead must be in [0, control_period] s; got {setpoint_lead}"
             )
+        if step_from not in STEP_FROM:
+            raise FixtureError(f"step_from must be 'measured' or 'command'; got {step_from!r}")
+        if not (math.isfinite(resync_steps) and resync_steps > 0):
+            raise FixtureError(f"resync_steps must be finite and > 0; got {resync_steps}")
         self.setpoint_lead = float(setpoint_lead)
+        self.step_from = step_from
         self.problem = VirtualFixtureProblem(plant, fixtures, phases=phases, **problem_kwargs)
         self.control_period = float(control_period)
         n = plant.num_positions()
@@ -141,6 +163,7 @@ class VirtualFixtureController(LeafSystem):
         self._joint_names = limits.names
         self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
         self._jump_rate_list = self._jump_rate.tolist()
+        self._resync = resync_steps * limits.rate * self.control_period  # (n,), rad or m
         self._report_state = self.DeclareAbstractState(
             AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
         )
@@ -205,8 +228,13 @@ class VirtualFixtureController(LeafSystem):
         )
         clock[_LAST_TICK] = now
         jump = self._Jump(q, now, discrete.get_mutable_vector(self._reading_state))
+        start_q = q
+        if self.step_from == "command" and jump is None:
+            sent = command[:n] + command[n:]  # where the last command sent the robot
+            if np.all(np.abs(q - sent) <= self._resync):  # False for a non-finite reading
+                start_q = sent
         result = self.problem.Solve(
-            q,
+            start_q,
             user,
             self.control_period,
             phase=phase,
@@ -226,7 +254,7 @@ class VirtualFixtureController(LeafSystem):
                 np.zeros(n),
             )
         if report.moves:
-            command[:n] = q
+            command[:n] = start_q
             command[n:] = report.dq
             clock[_LATCH] = 0.0
         else:
@@ -234,7 +262,7 @@ class VirtualFixtureController(LeafSystem):
                 # Latch the hold where the robot is (or, if q is unreadable or a spike, where it
                 # was sent).
                 readable = jump is None and np.all(np.isfinite(q))
-                command[:n] = q if readable else command[:n] + command[n:]
+                command[:n] = start_q if readable else command[:n] + command[n:]
             command[n:] = 0.0
             clock[_LATCH] = 1.0
         discrete.get_mutable_vector(self._errors_state).SetFromVector(result.fixture_errors)

@@ -149,6 +149,8 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
             solver=scenario.solver,
             safety=scenario.safety,
             diagram=model.diagram,
+            step_from=scenario.plant.step_start(),
+            resync_steps=scenario.plant.resync_steps,
         ),
     )
 

@@ -58,8 +58,18 @@ class TrialLog:
 
     def truncated(self, k: int) -> "TrialLog":
         """The first k ticks."""
-        values = {name: getattr(self, name)[:k] for name in ARRAYS}
+        return self.rows(slice(None, k))
+
+    def rows(self, keep) -> "TrialLog":
+        """The ticks ``keep`` selects (a boolean mask of shape (ticks,), indices or a slice)."""
+        values = {name: getattr(self, name)[keep] for name in ARRAYS}
         return TrialLog(**values, meta=dict(self.meta))
+
+    def robot_read(self) -> "TrialLog":
+        """The ticks where the robot's state was read: a real robot's missing or stale state is
+        logged as NaN, which no kinematics can score. The log itself if every tick was read."""
+        read = np.all(np.isfinite(self.q), axis=1)
+        return self if read.all() else self.rows(read)
 
 
 #: The per-tick arrays of a TrialLog, in file order.

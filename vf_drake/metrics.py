@@ -38,7 +38,7 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
             series[f"fixture.{name}"] = (
                 Series(np.degrees(column), "deg") if rotation else Series(column * 1e3, "mm")
             )
-        series.update(task.metrics(log, kinematics))
+        series.update(task.metrics(log.robot_read(), kinematics))
         per_trial.append(series)
     status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)
     tick_us = np.concatenate([log.status[:, 2] for log in logs])
@@ -79,7 +79,8 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
             "max": _float(max(peaks)),
             "unit": runs[0].unit,
         }
-    result.update(TremorAttenuation(logs, task.command_frame(), kinematics))
+    read = [log.robot_read() for log in logs]
+    result.update(TremorAttenuation(read, task.command_frame(), kinematics))
     return result
 
 

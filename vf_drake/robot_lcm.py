@@ -93,18 +93,8 @@ class LcmRobotStateReceiver(LeafSystem):
         self.DeclareVectorOutputPort("state_time", 1, self._CalcTime)
 
     def positions(self, message) -> np.ndarray | None:
-        """q in the plant's order from a message, or None if a joint is missing or the message
-        is malformed (its values may still be non-finite)."""
-        names = list(message.joint_name)
-        if message.num_joints != len(names) or len(message.joint_position) != len(names):
-            return None
-        if len(set(names)) != len(names):
-            return None
-        index = {name: i for i, name in enumerate(names)}
-        if any(name not in index for name in self.joint_names):
-            return None
-        values = message.joint_position
-        return np.array([values[index[name]] for name in self.joint_names], dtype=float)
+        """q in the plant's order from a message (:func:`MessagePositions`)."""
+        return MessagePositions(message, self.joint_names)
 
     def _CalcState(self, context, output: BasicVector):
         message = self._message.Eval(context)
@@ -179,6 +169,22 @@ class LcmRobotCommandPublisher(LeafSystem):
         message.joint_position = command.tolist()
         self._lcm.Publish(self.channel, message.encode())
         self.published += 1
+
+
+def MessagePositions(message, joint_names) -> np.ndarray | None:
+    """The positions of ``joint_names`` (in that order) from an ``lcmt_robot_state``, matched
+    by name; None if a joint is missing or the message is malformed (a name twice, the counts
+    disagreeing). The values may still be non-finite."""
+    names = list(message.joint_name)
+    if message.num_joints != len(names) or len(message.joint_position) != len(names):
+        return None
+    if len(set(names)) != len(names):
+        return None
+    index = {name: i for i, name in enumerate(names)}
+    if any(name not in index for name in joint_names):
+        return None
+    values = message.joint_position
+    return np.array([values[index[name]] for name in joint_names], dtype=float)
 
 
 def MakeRobotStateMessage(names, q, time: float) -> lcmt_robot_state:

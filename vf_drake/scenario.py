@@ -19,7 +19,7 @@ from pathlib import Path
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 
-from vf_drake.checks import non_negative, positive, vector
+from vf_drake.checks import choice, non_negative, positive, vector
 from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
@@ -130,6 +130,13 @@ class PlantConfig:
             periods.
         first_state_timeout: How long to wait for the robot's first state (s of wall time,
             lcm mode).
+        step_from: Where each tick's step starts: ``"measured"`` (the measured q) or
+            ``"command"`` (where the last command sent the robot, while the reading is within
+            ``resync_steps`` of it: for a robot whose state arrives ticks late); empty for
+            ``"command"`` in lcm mode and ``"measured"`` otherwise. See
+            :class:`~vf_drake.controller.VirtualFixtureController`.
+        resync_steps: With ``step_from: command``, how far (in rate-limited steps of each
+            joint) the reading may trail the command before the step restarts from it.
     """
 
     mode: str = "kinematic"
@@ -141,6 +148,12 @@ class PlantConfig:
     command_channel: str = "VF_ROBOT_COMMAND"
     state_timeout: float = 0.0
     first_state_timeout: float = 5.0
+    step_from: str = ""
+    resync_steps: float = 3.0
+
+    def step_start(self) -> str:
+        """``step_from``, its default resolved by the mode."""
+        return self.step_from or ("command" if self.mode == "lcm" else "measured")
 
 
 @dataclass
@@ -268,6 +281,11 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
         if not getattr(scenario.plant, name):
             fail(f"plant.{name}", "an LCM channel name is needed")
     lcm_url(fail, "plant.lcm_url", scenario.plant.lcm_url)
+    if scenario.plant.step_from:
+        from vf_drake.controller import STEP_FROM
+
+        choice(fail, "plant.step_from", scenario.plant.step_from, STEP_FROM)
+    positive(fail, "plant.resync_steps", scenario.plant.resync_steps, upper=1000.0)
     if not isinstance(scenario.trials, int) or not 1 <= scenario.trials <= 1000:
         fail("trials", f"must be an integer from 1 to 1000; got {scenario.trials!r}")
     if not isinstance(scenario.seed, int) or scenario.seed < 0:

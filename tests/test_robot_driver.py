@@ -1,0 +1,298 @@
+"""The simulated robot behind LCM (robot_driver), and a controller driving it as hardware."""
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from drake import lcmt_robot_state
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from vf_drake import MoveAlongLine, TaskFrame, VirtualFixtureController
+from vf_drake.cli import _parser, main
+from vf_drake.diagram import BuildSimulation, MakeControlModel
+from vf_drake.errors import FixtureError, ScenarioError
+from vf_drake.metrics import ComputeMetrics
+from vf_drake.robot_driver import (
+    DRIVER_PLANT_MODES,
+    BuildRobotDriver,
+    LcmCommandServo,
+    RobotStateEncoder,
+    StartRobotDriver,
+)
+from vf_drake.robot_lcm import MakeRobotStateMessage
+from vf_drake.safety import Status
+from vf_drake.scenario import CheckScenario, LoadScenario, LoadScenarioText
+from vf_drake.simulation import Kinematics, RunScenario
+
+from scenario_tasks import STEADY_HAND_TOOL_TIP, brief_trial
+
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+H = 1e-3
+SPEED = 0.004  # m/s along the line
+NAMES = ["a", "b", "c"]
+Q0 = np.array([0.1, -0.2, 0.3])
+
+LINE_ON_LCM = (
+    STEADY_HAND_TOOL_TIP
+    + f"""name: on_lcm
+task: !FixtureListTask
+  fixtures:
+    - {{type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0]}}
+  velocity: [{SPEED}, 0.0, 0.0]
+input: {{source: script}}
+plant: {{mode: lcm, lcm_url: "memq://", first_state_timeout: 0.5}}
+duration: 0.5
+"""
+)
+
+
+def line_scenario(**plant):
+    scenario = LoadScenarioText(LINE_ON_LCM)
+    for name, value in plant.items():
+        setattr(scenario.plant, name, value)
+    CheckScenario(scenario)
+    return scenario
+
+
+# ------------------------------------------------------------------ the driver's systems
+
+
+class ServoRig:
+    def __init__(self):
+        self.servo = LcmCommandServo(NAMES, Q0, period=H)
+        self.simulator = Simulator(self.servo)
+        self.context = self.simulator.get_mutable_context()
+        self.port = self.servo.GetInputPort("message")
+        self.port.FixValue(self.context, lcmt_robot_state())
+        self.simulator.Initialize()
+
+    def command(self, names, q, t):
+        self.port.FixValue(self.context, MakeRobotStateMessage(names, q, t))
+
+    def set_point(self):
+        return self.servo.GetOutputPort("set_point").Eval(self.context).copy()
+
+    def commands(self):
+        return self.servo.GetOutputPort("commands").Eval(self.context)[0]
+
+
+def test_the_servo_holds_its_start_then_follows_commands_by_name_at_their_rate():
+    rig = ServoRig()
+    rig.simulator.AdvanceTo(0.0105)
+    np.testing.assert_array_equal(rig.set_point(), np.r_[Q0, 0.0, 0.0, 0.0])
+    rig.command(["c", "a", "b"], [3.0, 1.0, 2.0], 0.010)  # any order: matched by name
+    rig.simulator.AdvanceTo(0.0115)
+    np.testing.assert_array_equal(rig.set_point()[:3], [1.0, 2.0, 3.0])
+    rig.command(NAMES, [1.002, 2.0, 2.999], 0.012)  # 2 ms later
+    rig.simulator.AdvanceTo(0.0125)
+    np.testing.assert_allclose(rig.set_point(), [1.002, 2.0, 2.999, 1.0, 0.0, -0.5], atol=1e-9)
+    assert rig.commands() == 2
+    rig.simulator.AdvanceTo(0.0125 + 3 * H)  # no new command for more than two periods
+    np.testing.assert_allclose(rig.set_point(), [1.002, 2.0, 2.999, 0.0, 0.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "names, q, t",
+    [
+        (NAMES, [np.nan, 0.0, 0.0], 0.02),  # not finite
+        (["a", "b"], [0.0, 0.0], 0.02),  # a joint missing
+        (["a", "a", "b"], [0.0, 0.0, 0.0], 0.02),  # a name twice
+        (NAMES, [9.0, 9.0, 9.0], 0.009),  # older than the last one taken
+    ],
+    ids=["nan", "missing_joint", "repeated_name", "older"],
+)
+def test_the_servo_ignores_a_bad_or_old_command(names, q, t):
+    rig = ServoRig()
+    rig.command(NAMES, [1.0, 2.0, 3.0], 0.010)
+    rig.simulator.AdvanceTo(0.0105)
+    rig.command(names, q, t)
+    rig.simulator.AdvanceTo(0.0115)
+    np.testing.assert_array_equal(rig.set_point()[:3], [1.0, 2.0, 3.0])
+    assert rig.commands() == 1
+
+
+def test_the_encoder_publishes_names_positions_and_time():
+    encoder = RobotStateEncoder(NAMES)
+    context = encoder.CreateDefaultContext()
+    context.SetTime(0.25)
+    encoder.GetInputPort("state").FixValue(context, np.r_[Q0, 1.0, 1.0, 1.0])
+    message = encoder.GetOutputPort("message").Eval(context)
+    assert list(message.joint_name) == NAMES and message.num_joints == 3
+    np.testing.assert_allclose(message.joint_position, Q0, rtol=1e-7)  # float32 on the wire
+    assert message.utime == 250000
+
+
+def test_an_unknown_driver_plant_is_a_clear_error():
+    with pytest.raises(ScenarioError, match="'dynamic' or 'kinematic'"):
+        BuildRobotDriver(line_scenario(), plant_mode="lcm")
+
+
+# ------------------------------------------------------- a controller driving the driver
+
+
+def drive(scenario, plant_mode, seconds=0.4):
+    """The scenario's controller and the driver in one process on one memq:// bus, stepped in
+    turn half a period apart; returns (tip displacement (m), status, the LcmRobot)."""
+    sim = BuildSimulation(scenario)
+    driver = BuildRobotDriver(scenario, plant_mode=plant_mode, lcm=sim.hardware.lcm)
+    robot = StartRobotDriver(driver, realtime_rate=0.0)
+    simulator = Simulator(sim.diagram)
+    context = simulator.get_mutable_context()
+    robot.AdvanceTo(0.5 * H)  # the driver's first state is out
+    sim.hardware.ReceiveFirstState(context, 1.0)
+    simulator.Initialize()
+    for k in range(round(seconds / H)):
+        robot.AdvanceTo((k + 1.5) * H)
+        simulator.AdvanceTo((k + 1) * H)
+    receiver = sim.hardware.receiver
+    q = receiver.GetOutputPort("robot_state").Eval(receiver.GetMyContextFromRoot(context))[:7]
+    kinematics = Kinematics(sim.model.plant)
+    tip = sim.model.task_frames["tool_tip"]
+    moved = kinematics(tip, q).p_WF - kinematics(tip, sim.model.q0).p_WF
+    controller = sim.controller.GetMyContextFromRoot(context)
+    status = Status(int(sim.controller.GetOutputPort("status").Eval(controller)[0]))
+    return moved, status, sim.hardware
+
+
+@pytest.mark.parametrize("plant_mode", DRIVER_PLANT_MODES)
+def test_a_scenario_drives_the_simulated_robot_at_the_speed_asked(plant_mode):
+    """Over LCM the state answers a command ticks later; stepping from the command (lcm
+    mode's default) the tool still moves at the surgeon's speed, on the line."""
+    moved, status, robot = drive(line_scenario(), plant_mode)
+    assert status == Status.OK and robot.publisher.withheld == 0
+    assert robot.publisher.published >= 399
+    assert moved[0] == pytest.approx(SPEED * 0.4, rel=0.05)
+    assert np.hypot(*moved[1:]) <= 1e-6
+
+
+def test_stepping_from_the_late_measured_state_moves_the_tool_at_a_fraction_of_the_speed():
+    """Why lcm mode steps from the command: from the reading, ticks late, the tool moves at
+    about 1/L of the speed asked."""
+    moved, status, _ = drive(line_scenario(step_from="measured"), "kinematic")
+    assert status == Status.OK
+    assert 0.0 < moved[0] < 0.5 * SPEED * 0.4
+
+
+def test_stepping_from_the_command_restarts_from_a_robot_that_does_not_follow():
+    """A robot stuck at q0: the command may run ahead of it by resync_steps rate-limited steps
+    (and one more step), never further."""
+    model = MakeControlModel(line_scenario())
+    plant, q0 = model.plant, model.q0
+    tip = TaskFrame("tool_tip", "tool_tip")
+    kinematics = Kinematics(plant)
+    p0 = kinematics(tip, q0).p_WF
+    builder = DiagramBuilder()
+    controller = builder.AddSystem(
+        VirtualFixtureController(
+            plant,
+            [MoveAlongLine("line", tip, ([*p0], [1.0, 0.0, 0.0]))],
+            control_period=H,
+            step_from="command",
+            resync_steps=3.0,
+        )
+    )
+    stuck = builder.AddSystem(ConstantVectorSource(np.r_[q0, np.zeros(7)]))
+    user = builder.AddSystem(ConstantVectorSource([0, 0, 0, 0.01, 0, 0]))
+    builder.Connect(stuck.get_output_port(), controller.get_robot_state_input_port())
+    builder.Connect(user.get_output_port(), controller.get_user_input_port())
+    log = LogVectorOutput(controller.GetOutputPort("joint_position_command"), builder, H)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.3)
+    q_cmd = log.FindLog(simulator.get_context()).data().T
+    step = controller.problem.joint_limits.rate * H
+    ahead = np.abs(q_cmd - q0) / step  # rate-limited steps ahead of the robot, per joint
+    assert np.all(ahead <= 4.0 + 1e-9)
+    assert np.max(ahead) > 2.0  # it does push ahead, then restarts
+
+
+def test_bad_step_settings_are_refused():
+    with pytest.raises(ScenarioError, match=r"field 'plant\.step_from'"):
+        line_scenario(step_from="predicted")
+    with pytest.raises(ScenarioError, match=r"field 'plant\.resync_steps'"):
+        line_scenario(resync_steps=0.0)
+    with pytest.raises(FixtureError, match="step_from"):
+        VirtualFixtureController(
+            MakeControlModel(line_scenario()).plant,
+            [MoveAlongLine("line", TaskFrame("t", "tool_tip"), ([0, 0, 0], [1, 0, 0]))],
+            control_period=H,
+            step_from="later",
+        )
+
+
+def test_a_hardware_runs_metrics_score_the_ticks_whose_state_was_read():
+    """A real robot's stale state logs NaN: the metrics skip those ticks, they do not fail."""
+    path = DIAGRAMS / "virtual_rcm.yaml"
+    task, kinematics, log, _ = brief_trial(path)
+    scenario = LoadScenario(path)
+    clean = ComputeMetrics(scenario, [log], task, kinematics)
+    gappy = log.rows(slice(None))
+    gappy.q[2:4] = np.nan
+    metrics = ComputeMetrics(scenario, [gappy], task, kinematics)
+    expected = ComputeMetrics(scenario, [log.rows(np.r_[0:2, 4 : log.ticks])], task, kinematics)
+    assert metrics["errors"]["pivot_error"] == expected["errors"]["pivot_error"]
+    assert clean["errors"]["pivot_error"]["max"] >= expected["errors"]["pivot_error"]["max"]
+
+
+# ------------------------------------------------------------------------- two processes
+
+
+def test_the_controller_drives_the_driver_in_another_process_over_udp(tmp_path):
+    """The hardware path for real: `vf-drake robot-driver` in its own process, the scenario
+    in lcm mode here, UDP multicast between them (a port of this test's own, no loopback of
+    other runs), both at real time."""
+    url = f"udpm://239.255.76.67:{7700 + os.getpid() % 250}?ttl=0"
+    text = LINE_ON_LCM.replace('lcm_url: "memq://", first_state_timeout: 0.5', f'lcm_url: "{url}"')
+    text = text.replace("duration: 0.5", "duration: 1.0")
+    path = tmp_path / "on_udp.yaml"
+    path.write_text(text)
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "vf_drake.cli", "robot-driver", str(path), "--duration", "30"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        result = RunScenario(LoadScenario(path), progress=False)
+    finally:
+        driver.terminate()
+        _, err = driver.communicate(timeout=30)
+    log = result.logs[0]
+    ok = log.status[:, 0] == Status.OK
+    assert log.ticks >= 1000 and np.mean(ok) >= 0.5, np.unique(log.status[:, 0])
+    assert result.simulations[0].hardware.publisher.published >= 500
+    taken = re.search(r"(\d+) commands taken", err)
+    assert taken and int(taken.group(1)) >= 500, err
+    sim = result.simulations[0]
+    q = log.q[np.flatnonzero(np.isfinite(log.q).all(axis=1))[-1]]
+    kinematics = Kinematics(sim.model.plant)
+    tip = sim.model.task_frames["tool_tip"]
+    moved = kinematics(tip, q).p_WF - kinematics(tip, sim.model.q0).p_WF
+    assert moved[0] > 0.5 * SPEED * 1.0  # it moved along the line, at speed
+
+
+# ------------------------------------------------------------------------------- the CLI
+
+
+def test_the_cli_offers_the_driver_plant_modes():
+    driver = _parser()._subparsers._group_actions[0].choices["robot-driver"]
+    plant = next(a for a in driver._actions if a.dest == "plant")
+    assert tuple(plant.choices) == DRIVER_PLANT_MODES
+
+
+def test_a_bad_driver_duration_is_one_line(capsys):
+    assert main(["robot-driver", "virtual_rcm", "--duration", "-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--duration must be > 0 s" in err
+
+
+def test_the_driver_names_its_robot_and_channels_and_stops(capsys):
+    assert main(["robot-driver", "virtual_rcm", "--plant", "kinematic", "--duration", "0.05"]) == 0
+    err = capsys.readouterr().err
+    assert "state on VF_ROBOT_STATE, commands from VF_ROBOT_COMMAND" in err
+    assert "stopped after 0.05 s, 0 commands taken" in err

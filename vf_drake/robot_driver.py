@@ -1,0 +1,260 @@
+"""A simulated robot behind LCM: the scenario's robot as its driver would run it.
+
+``vf-drake robot-driver SCENARIO`` runs the scenario's simulated robot — the dynamic plant
+(SAP, PD servo and feedforward, as ``plant: {mode: dynamic}``) or the kinematic robot — at real
+time, and speaks :mod:`vf_drake.robot_lcm`'s protocol from the robot's side: it publishes
+``lcmt_robot_state`` on the state channel once per period and servoes to the latest position
+command from the command channel. ``vf-drake simulate SCENARIO --plant lcm`` in another process
+(or on another machine) then drives it: a dry run of the hardware path, with the controller and
+the robot apart as they are on hardware.
+
+As a position-controlled robot's driver does, it holds where it starts (the scenario's initial
+joints) until the first command, keeps the last command when commands stop, and ignores a
+command that is malformed, not finite, or not newer than the last one.
+"""
+
+import copy
+import dataclasses
+import math
+import sys
+import time
+from typing import NamedTuple
+
+import numpy as np
+from drake import lcmt_robot_state
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+
+from vf_drake.errors import ScenarioError
+from vf_drake.robot_lcm import MakeRobotStateMessage, MessagePositions
+
+#: The plant modes a driver simulates.
+DRIVER_PLANT_MODES = ("dynamic", "kinematic")
+
+#: A command older than this many periods is the last one: the set-point stops moving.
+STOPPED_PERIODS = 2.0
+
+# LcmCommandServo's bookkeeping state: [the latest command's utime (µs), the diagram time it
+# arrived (s), commands taken].
+_LATEST_UTIME, _ARRIVAL, _COUNT = range(3)
+
+
+class LcmCommandServo(LeafSystem):
+    """The latest position command (``lcmt_robot_state``) as the servo's set-point.
+
+    .. pydrake_system::
+
+        name: LcmCommandServo
+        input_ports:
+        - message
+        output_ports:
+        - set_point
+        - commands
+
+    Input ports:
+        message: The latest command (abstract ``lcmt_robot_state``), from an
+            ``LcmSubscriberSystem``.
+
+    Output ports:
+        set_point: [q_d; v_d] (rad, m; rad/s, m/s), size 2n: q_d the latest good command
+            (``q0`` before the first), v_d its rate — the change from the command before over
+            their ``utime`` difference — until no new command has come for
+            :data:`STOPPED_PERIODS` periods, then 0.
+        commands: How many good commands were taken, size 1.
+
+    Args:
+        joint_names: The robot's joint names in position order (commands match by name).
+        q0: Where the robot starts (rad, m), shape (n,).
+        period: How often the latest message is read (s).
+    """
+
+    def __init__(self, joint_names, q0, *, period: float):
+        super().__init__()
+        self.joint_names = list(joint_names)
+        n = len(self.joint_names)
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+            raise ScenarioError(f"the robot's start must be {n} finite joint positions")
+        self._n = n
+        self._period = float(period)
+        self._message = self.DeclareAbstractInputPort(
+            "message", AbstractValue.Make(lcmt_robot_state())
+        )
+        self._set_point = self.DeclareDiscreteState(np.r_[q0, np.zeros(n)])
+        self._book = self.DeclareDiscreteState(np.array([-1.0, -math.inf, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        self.DeclareStateOutputPort("set_point", self._set_point)
+        self.DeclareVectorOutputPort("commands", 1, self._CalcCommands)
+
+    def _Update(self, context, discrete_state):
+        n = self._n
+        message = self._message.Eval(context)
+        set_point = discrete_state.get_mutable_value(self._set_point)
+        book = discrete_state.get_mutable_value(self._book)
+        q = MessagePositions(message, self.joint_names)
+        now = context.get_time()
+        if q is not None and np.all(np.isfinite(q)) and message.utime > book[_LATEST_UTIME]:
+            if book[_LATEST_UTIME] >= 0.0:
+                elapsed = (message.utime - book[_LATEST_UTIME]) * 1e-6
+                set_point[n:] = (q - set_point[:n]) / elapsed
+            set_point[:n] = q
+            book[:] = (message.utime, now, book[_COUNT] + 1.0)
+        elif now - book[_ARRIVAL] > STOPPED_PERIODS * self._period:
+            set_point[n:] = 0.0  # commands stopped: hold the last one
+
+    def _CalcCommands(self, context, output):
+        output.SetFromVector([context.get_discrete_state(self._book).value()[_COUNT]])
+
+
+class RobotStateEncoder(LeafSystem):
+    """The robot's [q; v] as the ``lcmt_robot_state`` its driver publishes.
+
+    .. pydrake_system::
+
+        name: RobotStateEncoder
+        input_ports:
+        - state
+        output_ports:
+        - message
+
+    Input ports:
+        state: [q; v] (rad, m; rad/s, m/s), size 2n.
+
+    Output ports:
+        message: Abstract ``lcmt_robot_state``: the joint names, q, and ``utime`` the diagram's
+            time (µs).
+
+    Args:
+        joint_names: The robot's joint names in position order.
+    """
+
+    def __init__(self, joint_names):
+        super().__init__()
+        self.joint_names = list(joint_names)
+        self._state = self.DeclareVectorInputPort("state", 2 * len(self.joint_names))
+        self.DeclareAbstractOutputPort(
+            "message", lambda: AbstractValue.Make(lcmt_robot_state()), self._CalcMessage
+        )
+
+    def _CalcMessage(self, context, output):
+        q = self._state.Eval(context)[: len(self.joint_names)]
+        output.set_value(MakeRobotStateMessage(self.joint_names, q, context.get_time()))
+
+
+class RobotDriver(NamedTuple):
+    """The driver's Diagram and its parts."""
+
+    diagram: object
+    servo: LcmCommandServo
+    plant: object  # the dynamic MultibodyPlant, or None for the kinematic robot
+    q0: np.ndarray
+    lcm: object
+
+
+def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> RobotDriver:
+    """The scenario's simulated robot behind LCM (module docstring).
+
+    Args:
+        scenario: A loaded :class:`~vf_drake.scenario.Scenario`: its robot, tool, scene, plant
+            settings (time step, PD gains) and LCM settings (``plant.lcm_url``,
+            ``state_channel``, ``command_channel``) are used; its plant mode is not.
+        plant_mode: ``"dynamic"`` or ``"kinematic"``.
+        lcm: A ``DrakeLcm`` to use, or None to open ``scenario.plant.lcm_url``.
+
+    Raises:
+        ScenarioError: An unknown plant mode, or an LCM URL that does not open.
+    """
+    from vf_drake.diagram import AddSimulatedRobot, MakeControlModel
+    from vf_drake.errors import format_choices
+    from vf_drake.kinematics import joint_names
+    from vf_drake.lcm_bus import OpenLcm
+
+    if plant_mode not in DRIVER_PLANT_MODES:
+        raise ScenarioError(
+            f"the driver's plant must be {format_choices(DRIVER_PLANT_MODES)}; got {plant_mode!r}"
+        )
+    scenario = copy.copy(scenario)
+    scenario.plant = dataclasses.replace(scenario.plant, mode=plant_mode)
+    config = scenario.plant
+    model = MakeControlModel(scenario)
+    names = joint_names(model.plant)
+    period = scenario.control_period
+    if lcm is None:
+        lcm = OpenLcm(config.lcm_url, "plant.lcm_url")
+    builder = DiagramBuilder()
+    interface = builder.AddNamedSystem("driver_lcm", LcmInterfaceSystem(lcm))
+    commands = builder.AddNamedSystem(
+        "driver_lcm.commands",
+        LcmSubscriberSystem.Make(config.command_channel, lcmt_robot_state, interface),
+    )
+    servo = builder.AddNamedSystem("servo", LcmCommandServo(names, model.q0, period=period))
+    builder.Connect(commands.get_output_port(), servo.GetInputPort("message"))
+    state, _, plant = AddSimulatedRobot(
+        builder, scenario, servo.GetOutputPort("set_point"), len(names)
+    )
+    encoder = builder.AddNamedSystem("state_encoder", RobotStateEncoder(names))
+    builder.Connect(state, encoder.GetInputPort("state"))
+    publisher = builder.AddNamedSystem(
+        "driver_lcm.state",
+        LcmPublisherSystem.Make(
+            config.state_channel, lcmt_robot_state, lcm, publish_period=period
+        ),
+    )
+    builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
+    diagram = builder.Build()
+    diagram.set_name(f"{scenario.name or 'robot'}_driver")
+    return RobotDriver(diagram, servo, plant, model.q0, lcm)
+
+
+def StartRobotDriver(driver: RobotDriver, *, realtime_rate: float = 1.0) -> Simulator:
+    """A Simulator of ``driver`` at its start (the robot at q0), initialised and paced."""
+    simulator = Simulator(driver.diagram)
+    context = simulator.get_mutable_context()
+    if driver.plant is not None:
+        driver.plant.SetPositions(driver.plant.GetMyMutableContextFromRoot(context), driver.q0)
+    simulator.set_target_realtime_rate(realtime_rate)
+    simulator.Initialize()
+    return simulator
+
+
+def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=None) -> dict:
+    """Runs the driver at real time for ``duration`` s (None: until interrupted).
+
+    Args:
+        scenario, plant_mode: As :func:`BuildRobotDriver`.
+        duration: Seconds to run, or None.
+        say: Called with a line at the start and one at the end (stderr by default).
+
+    Returns:
+        ``{"simulated_s", "wall_s", "commands"}``.
+    """
+    say = say or (lambda line: print(line, file=sys.stderr, flush=True))
+    driver = BuildRobotDriver(scenario, plant_mode=plant_mode)
+    config = scenario.plant
+    say(
+        f"robot driver: {scenario.name or 'the scenario'}'s robot ({plant_mode}) on LCM "
+        f"{config.lcm_url or '(Drake default)'}: state on {config.state_channel}, commands "
+        f"from {config.command_channel}" + ("; Ctrl-C stops" if duration is None else "")
+    )
+    simulator = StartRobotDriver(driver)
+    context = simulator.get_context()
+    start = time.perf_counter()
+    try:
+        while duration is None or context.get_time() < duration - 1e-12:
+            step = 0.25 if duration is None else min(0.25, duration - context.get_time())
+            simulator.AdvanceTo(context.get_time() + step)
+    except KeyboardInterrupt:
+        pass
+    servo_context = driver.servo.GetMyContextFromRoot(context)
+    summary = {
+        "simulated_s": context.get_time(),
+        "wall_s": time.perf_counter() - start,
+        "commands": int(driver.servo.GetOutputPort("commands").Eval(servo_context)[0]),
+    }
+    say(
+        f"robot driver: stopped after {summary['simulated_s']:.2f} s, "
+        f"{summary['commands']} commands taken"
+    )
+    return summary
