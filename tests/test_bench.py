@@ -12,6 +12,7 @@ import math
 
 import pytest
 
+from vf_drake.bench.lcm_loop import LCM_LOOP_SCENARIOS
 from vf_drake.bench.peers import PEER_FACETS
 from vf_drake.bench.setup import BALL_TOLERANCE
 from vf_drake.bench.solve import CONSTRAINT_COUNTS, PAPER_MS, PAPER_SPHERES, SOLVERS
@@ -102,6 +103,19 @@ def test_ticks_cover_every_scenario(bench):
         assert t["plant_mode"] == "dynamic"
         assert t["plant_step_us"] > 0 and t["plant_real_time_factor"] > 0
         assert t["plant_step_us"] * t["plant_real_time_factor"] == pytest.approx(1e3)
+
+
+def test_the_tick_over_lcm_is_measured_against_a_driver_in_another_process(bench):
+    loops = bench[1]["lcm_loop"]
+    assert set(loops) == set(LCM_LOOP_SCENARIOS)
+    for name, r in loops.items():
+        assert "error" not in r, f"{name}: {r.get('error')}"
+        _timed(r)
+        assert r["ticks"] > 0 and r["simulated_s"] == pytest.approx(0.3)
+        assert r["published"] > 0 and r["published"] + r["withheld"] >= r["ticks"]
+        assert 0 <= r["holds"] <= r["ticks"]
+    assert loops["virtual_rcm"]["values"]["cone_revolutions"] > 0  # the robot answered
+    assert "(b) over LCM" in bench[2]
 
 
 def test_a_kinematic_robot_has_no_plant_step_to_time():

@@ -54,6 +54,9 @@ def _parser():
         choices=("kinematic", "dynamic", "lcm"),  # scenario.PLANT_MODES (a test checks)
         help="the plant mode (lcm: a real robot over LCM, at real time; see vf_drake.robot_lcm)",
     )
+    simulate.add_argument(
+        "--lcm-url", help="with --plant lcm, the robot's LCM URL (default: plant.lcm_url)"
+    )
     simulate.add_argument("--control-period", type=float, help="control period (s)")
     simulate.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
     simulate.add_argument(
@@ -79,6 +82,7 @@ def _parser():
         default="dynamic",
         help="the simulated robot (default dynamic: the PD-servoed MultibodyPlant)",
     )
+    driver.add_argument("--lcm-url", help="the LCM URL (default: the scenario's plant.lcm_url)")
     driver.add_argument("--duration", type=float, help="seconds to run (default: until Ctrl-C)")
     driver.set_defaults(run=_robot_driver)
 
@@ -122,6 +126,7 @@ def _simulate(args) -> int:
     scenario = LoadScenario(path, duration=args.duration, control_period=args.control_period)
     if args.plant:
         scenario.plant.mode = args.plant
+    _SetLcmUrl(scenario, args.lcm_url)
     if args.input:
         scenario.input.source = args.input
     meshcat = None
@@ -156,11 +161,25 @@ def _simulate(args) -> int:
     return 0
 
 
+def _SetLcmUrl(scenario, url) -> None:
+    """``--lcm-url``, checked as the scenario's own is."""
+    if url is None:
+        return
+    from vf_drake.lcm_bus import lcm_url
+
+    def fail(name, message):
+        raise ScenarioError(f"{name}: {message}")
+
+    lcm_url(fail, "--lcm-url", url)
+    scenario.plant.lcm_url = url
+
+
 def _robot_driver(args) -> int:
     from vf_drake.robot_driver import RunRobotDriver
     from vf_drake.scenario import LoadScenario
 
     scenario = LoadScenario(ScenarioPath(args.scenario))
+    _SetLcmUrl(scenario, args.lcm_url)
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration must be > 0 s; got {args.duration:g}")
 

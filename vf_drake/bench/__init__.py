@@ -6,7 +6,8 @@ Three parts (see each module):
     decision variables: 4.1, 7.2, 14.3 ms on a Pentium IV), extended to 64, 128, 256, polyhedral
     and exact, for each Drake solver that applies;
 (b) :mod:`vf_drake.bench.ticks` — the full controller tick in every scenario of ``diagrams/``
-    and the simulation's real-time factor at 1 kHz;
+    and the simulation's real-time factor at 1 kHz; :mod:`vf_drake.bench.lcm_loop` — the same
+    tick with the robot in another process over LCM, at real time;
 (c) :mod:`vf_drake.bench.peers` — vf_drake, Drake's ``DoDifferentialInverseKinematics`` and
     mink's ``solve_ik`` on the equivalent problem: time, ours/peer ratio, constraint violation.
 
@@ -15,6 +16,7 @@ repetitions and short runs (for the tests). The JSON layout::
 
     {"solve_table": [{"constraints", "representation", "solver", "median_us", "p99_us", ...}],
      "ticks": {SCENARIO: {"median_us", "p99_us", "real_time_factor", ...}},
+     "lcm_loop": {SCENARIO: {"median_us", "p99_us", "holds", "published", ...}},
      "peers": {NAME: {"median_us", "ratio", "max_violation", ...}},
      "ours": {...}, "ours_polyhedral": {...}, "targets": {...}, "machine": {...}}
 
@@ -54,6 +56,7 @@ class BenchSettings:
         scenario_duration: Part (b): simulated seconds per scenario (s).
         full_multiphase: Part (b): simulate multi-phase scenarios for their whole duration.
         tick_warmup: Part (b): ticks left out at the start of each run.
+        lcm_duration: Part (b) over LCM: seconds at real time per scenario (s).
         peer_ticks, peer_vertices, peer_spread, peer_warmup: Part (c): ticks per push
             direction, the farthest-vertex and spread directions, and untimed ticks.
     """
@@ -64,14 +67,15 @@ class BenchSettings:
     scenario_duration: float
     full_multiphase: bool
     tick_warmup: int
+    lcm_duration: float
     peer_ticks: int
     peer_vertices: int
     peer_spread: int
     peer_warmup: int
 
 
-FULL = BenchSettings(100, 2000, 60.0, 3.0, True, 200, 300, 4, 12, 200)
-QUICK = BenchSettings(3, 20, 0.5, 0.2, False, 20, 40, 1, 1, 5)
+FULL = BenchSettings(100, 2000, 60.0, 3.0, True, 200, 3.0, 300, 4, 12, 200)
+QUICK = BenchSettings(3, 20, 0.5, 0.2, False, 20, 0.3, 40, 1, 1, 5)
 
 
 def RunBench(json_path=None, quick: bool = False, *, scenarios=None) -> int:
@@ -82,6 +86,7 @@ def RunBench(json_path=None, quick: bool = False, *, scenarios=None) -> int:
         quick: Few repetitions and short runs (~a minute), for the tests.
         scenarios: Scenario files for part (b); every ``diagrams/*.yaml`` by default.
     """
+    from vf_drake.bench.lcm_loop import MeasureLcmLoop
     from vf_drake.bench.peers import MeasurePeers
     from vf_drake.bench.report import FormatReport, Targets
     from vf_drake.bench.solve import MeasureSolveTable
@@ -114,6 +119,14 @@ def RunBench(json_path=None, quick: bool = False, *, scenarios=None) -> int:
         progress=_progress,
     )
 
+    _progress("(b) over LCM: the robot in another process, at real time")
+    lcm_loop = MeasureLcmLoop(
+        paths,
+        duration=settings.lcm_duration,
+        warmup_ticks=settings.tick_warmup,
+        progress=_progress,
+    )
+
     _progress("(c) peers on the equivalent problem")
     peers = MeasurePeers(
         robot,
@@ -129,6 +142,7 @@ def RunBench(json_path=None, quick: bool = False, *, scenarios=None) -> int:
     results = {
         "solve_table": solve_table,
         "ticks": ticks,
+        "lcm_loop": lcm_loop,
         "peers": peers["peers"],
         "peers_skipped": peers["skipped"],
         "peer_problem": peers["problem"],

@@ -100,6 +100,7 @@ def FormatReport(results: dict) -> str:
     parts = [
         _FormatSolveTable(results["solve_table"]),
         _FormatTicks(results["ticks"]),
+        _FormatLcmLoop(results.get("lcm_loop", {})),
         _FormatPeers(results),
         _FormatTargets(results["targets"]),
         _FormatMachine(results["machine"], results.get("quick", False)),
@@ -205,6 +206,27 @@ def _FormatTicks(ticks: dict) -> str:
             f"{100 * t['controller_share']:>4.0f}% {_fmt(t.get('plant_step_us')):>9} "
             f"{_fmt(t.get('plant_real_time_factor')):>8}  {heavy_text}"
         )
+    return "\n".join(lines)
+
+
+def _FormatLcmLoop(loops: dict) -> str:
+    lines = [
+        "(b) over LCM: the same tick with the robot in another process (vf-drake robot-driver, "
+        "the dynamic plant),\n    UDP multicast between them, both at real time; holds = "
+        "ticks held (a stale state, say):"
+    ]
+    for name, r in loops.items():
+        if "error" in r:
+            lines.append(f"  {name:<26} skipped: {r['error']}")
+            continue
+        values = ", ".join(f"{k} {v:.3g}" for k, v in r["values"].items())
+        lines.append(
+            f"  {name:<26} median {_fmt(r['median_us'])} µs, p99 {_fmt(r['p99_us'])} µs over "
+            f"{r['ticks']} ticks; holds {r['holds']}; commands sent {r['published']}, withheld "
+            f"{r['withheld']}" + (f"; {values}" if values else "")
+        )
+    if not loops:
+        lines.append("  (none measured)")
     return "\n".join(lines)
 
 

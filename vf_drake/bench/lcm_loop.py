@@ -1,0 +1,91 @@
+"""Part (b) on hardware's terms: the tick with the robot in another process, over LCM.
+
+``vf-drake robot-driver`` runs the scenario's dynamic robot in a child process; the scenario
+runs here in ``lcm`` mode against it over UDP multicast (a port of its own, on this host only),
+both paced at real time, as with a real robot. The tick's median and p99 are the controller's
+own work, as in the simulation loop; between ticks this process sleeps out the period instead
+of stepping the plant. Also reported: the holds (a state older than the timeout, three periods
+by default, is stale) and the commands sent and withheld, and whether the task got done at the
+speed asked (the task's own values, e.g. the cone's revolutions).
+"""
+
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vf_drake.bench.setup import PERIOD, TimingStats
+
+#: The scenarios measured over LCM.
+LCM_LOOP_SCENARIOS = ("virtual_rcm",)
+
+#: How long the controller waits for the driver's first state (s): the child starts Python
+#: and pydrake first.
+FIRST_STATE_TIMEOUT = 30.0
+
+
+def MeasureLcmLoop(paths, *, duration: float, warmup_ticks: int, progress=print) -> dict:
+    """Runs each scenario of ``paths`` whose name is in :data:`LCM_LOOP_SCENARIOS` against its
+    driver; returns ``{name: {"median_us", "p99_us", "ticks", "holds", "published",
+    "withheld", "simulated_s", "values"}}`` (or ``{"error": msg}``)."""
+    from vf_drake.errors import VfDrakeError
+    from vf_drake.scenario import LoadScenario
+    from vf_drake.simulation import RunScenario
+
+    results = {}
+    for path in paths:
+        name = Path(path).stem
+        if name not in LCM_LOOP_SCENARIOS:
+            continue
+        url = f"udpm://239.255.76.67:{random.randrange(7700, 9700)}?ttl=0"
+        driver = subprocess.Popen(
+            [sys.executable, "-m", "vf_drake.cli", "robot-driver", str(path)]
+            + ["--lcm-url", url, "--duration", str(duration + 2 * FIRST_STATE_TIMEOUT)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            scenario = LoadScenario(path, control_period=PERIOD, duration=duration)
+            scenario.plant.mode, scenario.plant.lcm_url = "lcm", url
+            scenario.plant.first_state_timeout = FIRST_STATE_TIMEOUT
+            start = time.perf_counter()
+            run = RunScenario(scenario, trials=1, progress=False)
+            wall = time.perf_counter() - start
+        except (VfDrakeError, RuntimeError) as e:
+            results[name] = {"error": str(e).splitlines()[0] if str(e) else type(e).__name__}
+            progress(f"  over LCM {name:<25} skipped: {results[name]['error']}")
+            continue
+        finally:
+            driver.terminate()
+            driver.communicate(timeout=30)
+        results[name] = _LoopStats(run, warmup_ticks, wall)
+        r = results[name]
+        progress(
+            f"  over LCM {name:<25} median {r['median_us']:7.1f} µs  p99 {r['p99_us']:8.1f} µs  "
+            f"holds {r['holds']}  ({r['simulated_s']:g} s at real time)"
+        )
+    return results
+
+
+def _LoopStats(run, warmup_ticks: int, wall: float) -> dict:
+    log = run.logs[0]
+    tick_us = log.status[:, 2]
+    ran = np.flatnonzero(tick_us > 0)
+    timed = TimingStats(tick_us[ran[warmup_ticks:]] if len(ran) > warmup_ticks else tick_us[ran])
+    robot = run.simulations[0].hardware
+    return {
+        "median_us": timed["median_us"],
+        "p99_us": timed["p99_us"],
+        "ticks": timed["samples"],
+        "holds": int(np.sum(log.status[ran, 0] > 1)),
+        "published": robot.publisher.published,
+        "withheld": robot.publisher.withheld,
+        "simulated_s": float(log.t[-1]),
+        "wall_s": wall,
+        "values": {k: v["mean"] for k, v in run.metrics["values"].items()},
+        "errors": {k: v["max"] for k, v in run.metrics["errors"].items()},
+    }
