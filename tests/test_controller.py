@@ -1,10 +1,12 @@
 """VirtualFixtureController as a System: ports, one tick, hold latch, closed loop."""
 
+import time
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from vf_drake import (
     FixtureError,
@@ -169,3 +171,40 @@ def test_a_late_tick_holds_and_the_next_on_time_tick_moves(arm, line):
     np.testing.assert_array_equal(c.GetOutputPort("joint_state_command").Eval(context)[7:], 0)
     simulator.AdvanceTo(9.5 * H)  # back on time
     assert c.GetOutputPort("status").Eval(context)[0] == Status.OK
+
+
+def _paced_with_a_stall(arm, line, *, wall_clock):
+    """The controller at real time against a still robot, its loop stalled for 30 ms at 50 ms;
+    returns the logged (t, status codes, q_cmd)."""
+    builder = DiagramBuilder()
+    c = builder.AddSystem(
+        VirtualFixtureController(arm, [line], control_period=H, wall_clock=wall_clock)
+    )
+    robot = builder.AddSystem(ConstantVectorSource(np.r_[Q0, np.zeros(7)]))
+    user = builder.AddSystem(ConstantVectorSource(PUSH))
+    builder.Connect(robot.get_output_port(), c.get_input_port(0))
+    builder.Connect(user.get_output_port(), c.GetInputPort("user_input"))
+    status = LogVectorOutput(c.GetOutputPort("status"), builder, H)
+    command = LogVectorOutput(c.GetOutputPort("joint_position_command"), builder, H)
+    simulator = Simulator(builder.Build())
+    simulator.set_target_realtime_rate(1.0)
+    simulator.AdvanceTo(0.05)
+    time.sleep(0.03)  # the loop stalls; Drake then runs the missed ticks back to back
+    simulator.AdvanceTo(0.2)
+    context = simulator.get_context()
+    log = status.FindLog(context)
+    return log.sample_times(), log.data()[0].astype(int), command.FindLog(context).data().T
+
+
+def test_with_the_wall_clock_a_stalled_loops_catch_up_ticks_hold(arm, line):
+    """Against a real robot the missed ticks of a stall would send it a burst of steps, each
+    one period apart in the diagram's time only: judged by the wall clock, they hold."""
+    t, codes, q_cmd = _paced_with_a_stall(arm, line, wall_clock=True)
+    late = codes == Status.LATE_TICK
+    assert np.sum(late[(t > 0.05) & (t < 0.085)]) >= 20
+    assert np.mean(codes[t > 0.15] == Status.OK) >= 0.5  # caught up, it moves again
+    # No step while late: the hold latches where the (still) robot is.
+    np.testing.assert_array_equal(q_cmd[late], np.broadcast_to(Q0, q_cmd[late].shape))
+    # The diagram's own clock cannot see the stall: every tick is one period after the last.
+    _, codes, _ = _paced_with_a_stall(arm, line, wall_clock=False)
+    assert not np.any(codes == Status.LATE_TICK)

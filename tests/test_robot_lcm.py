@@ -225,6 +225,8 @@ def test_a_scenario_drives_a_robot_over_lcm():
     every tick's command goes out and the tip follows the line."""
     sim = BuildSimulation(_lcm_scenario())
     assert sim.sim_plant is None and sim.hardware is not None
+    assert sim.controller.wall_clock  # a real robot's loop runs against the wall clock
+    sim.controller.wall_clock = False  # stepped by hand here, not at real time
     robot = sim.hardware
     lcm = robot.lcm
     names = joint_names(sim.model.plant)

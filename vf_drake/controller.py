@@ -23,8 +23,9 @@ STATUS_FIELDS = (
 #: Where each tick's step may start (the ``step_from`` argument).
 STEP_FROM = ("measured", "command")
 
-# The clock state: the hold latch and the time of the last tick (−1: none).
-_LATCH, _LAST_TICK = 0, 1
+# The clock state: the hold latch, the time of the last tick (−1: none), and with the wall
+# clock, the wall time minus the diagram time at the first tick (NaN: none yet).
+_LATCH, _LAST_TICK, _SCHEDULE = 0, 1, 2
 
 
 class VirtualFixtureController(LeafSystem):
@@ -94,6 +95,14 @@ class VirtualFixtureController(LeafSystem):
     commanded motion and the robot follows it at full speed; whenever a joint's reading is more
     than ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind), the
     step starts from the measured q again. A non-finite or jumping reading holds either way.
+    ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode.
+
+    A tick more than ``safety.late_tick_factor`` periods after the previous one holds
+    (``LATE_TICK``). With a real robot the loop runs against the wall clock (``wall_clock``):
+    after a stall, Drake's real-time pacing runs the missed ticks back to back, each one period
+    apart in the diagram's time and none in the robot's, so lateness is then judged by the wall
+    clock too — a tick more than ``late_tick_factor`` periods behind the schedule its first tick
+    set holds, and a stalled loop never sends the robot a burst of steps.
 
     Args:
         plant: The controlled robot's finalized MultibodyPlant (see
@@ -107,6 +116,9 @@ class VirtualFixtureController(LeafSystem):
         step_from: ``"measured"`` (the default) or ``"command"`` (see above).
         resync_steps: With ``step_from="command"``, the largest |reading − command| per joint,
             in steps of its rate limit × h, before the step restarts from the reading; > 0.
+        wall_clock: Judge lateness by the wall clock as well (see above): for a real robot,
+            with the simulation paced at real time. The attribute of the same name may be set
+            False to step such a diagram by hand, slower or faster than real time.
         **problem_kwargs: ``joint_limits``, ``command_frame``, ``solver``,
             ``solver_options``, ``safety``, ``diagram`` — see
             :class:`~vf_drake.problem.VirtualFixtureProblem`.
@@ -122,6 +134,7 @@ class VirtualFixtureController(LeafSystem):
         setpoint_lead: float = 0.0,
         step_from: str = "measured",
         resync_steps: float = 3.0,
+        wall_clock: bool = False,
         **problem_kwargs,
     ):
         super().__init__()
@@ -137,6 +150,7 @@ class VirtualFixtureController(LeafSystem):
             raise FixtureError(f"resync_steps must be finite and > 0; got {resync_steps}")
         self.setpoint_lead = float(setpoint_lead)
         self.step_from = step_from
+        self.wall_clock = bool(wall_clock)
         self.problem = VirtualFixtureProblem(plant, fixtures, phases=phases, **problem_kwargs)
         self.control_period = float(control_period)
         n = plant.num_positions()
@@ -154,7 +168,7 @@ class VirtualFixtureController(LeafSystem):
         self._command_state = self.DeclareDiscreteState(2 * n)
         # status: STATUS_FIELDS; clock: the hold latch and the time of the last tick (−1: none).
         self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS))
-        self._clock_state = self.DeclareDiscreteState(np.array([0.0, -1.0]))
+        self._clock_state = self.DeclareDiscreteState(np.array([0.0, -1.0, math.nan]))
         self._errors_state = self.DeclareDiscreteState(num_fixtures)  # a problem has ≥ 1
         self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
         # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
@@ -222,10 +236,15 @@ class VirtualFixtureController(LeafSystem):
         clock = discrete.get_mutable_vector(self._clock_state).get_mutable_value()
         now = context.get_time()
         gap = now - clock[_LAST_TICK]
-        late = (
-            clock[_LAST_TICK] >= 0.0
-            and gap > self.problem.safety.late_tick_factor * self.control_period
-        )
+        allowed = self.problem.safety.late_tick_factor * self.control_period
+        late = clock[_LAST_TICK] >= 0.0 and gap > allowed
+        behind = 0.0
+        if self.wall_clock:
+            offset = time.monotonic() - now
+            if math.isnan(clock[_SCHEDULE]):
+                clock[_SCHEDULE] = offset  # the first tick sets the schedule
+            behind = offset - clock[_SCHEDULE]
+        overdue = behind > allowed  # behind the wall clock's schedule: a stall's catch-up
         clock[_LAST_TICK] = now
         jump = self._Jump(q, now, discrete.get_mutable_vector(self._reading_state))
         start_q = q
@@ -239,18 +258,23 @@ class VirtualFixtureController(LeafSystem):
             self.control_period,
             phase=phase,
             relax=relax,
-            input_valid=valid and not late and jump is None,
+            input_valid=valid and not late and not overdue and jump is None,
         )
         report = result.report
         if jump is not None:
             report = jump
-        elif late:
+        elif (late or overdue) and report.status != Status.NON_FINITE:
             # The step's linearisation and rate limits assume one period since the last tick.
+            # (An unreadable state says more than lateness: it keeps its own reason.)
+            lateness = (
+                f"{gap * 1e3:.3g} ms since the last tick"
+                if late
+                else f"{behind * 1e3:.3g} ms behind the wall clock"
+            )
             report = TickReport(
                 Status.LATE_TICK,
                 (),
-                f"{gap * 1e3:.3g} ms since the last tick "
-                f"(period {self.control_period * 1e3:g} ms)",
+                f"{lateness} (period {self.control_period * 1e3:g} ms)",
                 np.zeros(n),
             )
         if report.moves:
@@ -259,8 +283,8 @@ class VirtualFixtureController(LeafSystem):
             clock[_LATCH] = 0.0
         else:
             if clock[_LATCH] == 0.0:
-                # Latch the hold where the robot is (or, if q is unreadable or a spike, where it
-                # was sent).
+                # Latch the hold where the step would start: the robot (or, stepping from the
+                # command, where it was sent); where it was sent if q is unreadable or a spike.
                 readable = jump is None and np.all(np.isfinite(q))
                 command[:n] = start_q if readable else command[:n] + command[n:]
             command[n:] = 0.0

@@ -151,6 +151,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
             diagram=model.diagram,
             step_from=scenario.plant.step_start(),
             resync_steps=scenario.plant.resync_steps,
+            wall_clock=scenario.plant.mode == "lcm",
         ),
     )
 

@@ -29,8 +29,9 @@ FIRST_STATE_TIMEOUT = 30.0
 
 def MeasureLcmLoop(paths, *, duration: float, warmup_ticks: int, progress=print) -> dict:
     """Runs each scenario of ``paths`` whose name is in :data:`LCM_LOOP_SCENARIOS` against its
-    driver; returns ``{name: {"median_us", "p99_us", "ticks", "holds", "published",
-    "withheld", "simulated_s", "values"}}`` (or ``{"error": msg}``)."""
+    driver; returns ``{name: {"median_us", "p99_us", "ticks", "ticks_run", "holds",
+    "published", "withheld", "simulated_s", "wall_s", "values", "errors"}}`` (or
+    ``{"error": msg}``)."""
     from vf_drake.errors import VfDrakeError
     from vf_drake.scenario import LoadScenario
     from vf_drake.simulation import RunScenario
@@ -80,8 +81,9 @@ def _LoopStats(run, warmup_ticks: int, wall: float) -> dict:
     return {
         "median_us": timed["median_us"],
         "p99_us": timed["p99_us"],
-        "ticks": timed["samples"],
-        "holds": int(np.sum(log.status[ran, 0] > 1)),
+        "ticks": timed["samples"],  # after the warm-up
+        "ticks_run": len(ran),
+        "holds": int(np.sum(log.status[ran, 0] > 1)),  # of ticks_run
         "published": robot.publisher.published,
         "withheld": robot.publisher.withheld,
         "simulated_s": float(log.t[-1]),
