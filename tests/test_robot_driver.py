@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from drake import lcmt_robot_state
+from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
@@ -299,3 +300,26 @@ def test_the_driver_names_its_robot_and_channels_and_stops(capsys):
     err = capsys.readouterr().err
     assert "state on VF_ROBOT_STATE, commands from VF_ROBOT_COMMAND" in err
     assert "stopped after 0.05 s, 0 commands taken" in err
+
+
+def test_the_driver_cycles_at_the_servo_rate_whatever_the_control_period():
+    """A 40 ms controller: the driver still publishes every ms, and the set-point keeps its
+    rate between two commands 40 ms apart."""
+    scenario = line_scenario(time_step=1e-3)
+    scenario.control_period = 0.04
+    driver = BuildRobotDriver(scenario, plant_mode="kinematic", lcm=DrakeLcm("memq://"))
+    names = driver.servo.joint_names
+    states = []
+    driver.lcm.Subscribe(scenario.plant.state_channel, states.append)
+    robot = StartRobotDriver(driver, realtime_rate=0.0)
+    channel = scenario.plant.command_channel
+    q1 = driver.q0 + 1e-3
+    for t, q in ((0.0, driver.q0), (0.04, q1)):
+        driver.lcm.Publish(channel, MakeRobotStateMessage(names, q, t).encode())
+        robot.AdvanceTo(t + 0.005)
+    robot.AdvanceTo(0.07)  # 25 ms after the second command: less than two control periods
+    driver.lcm.HandleSubscriptions(0)
+    assert len(states) >= 60  # one state a ms
+    context = driver.servo.GetMyContextFromRoot(robot.get_context())
+    set_point = driver.servo.GetOutputPort("set_point").Eval(context)
+    np.testing.assert_allclose(set_point[7:], 1e-3 / 0.04, rtol=1e-6)  # float32 commands

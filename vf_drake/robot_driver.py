@@ -2,11 +2,12 @@
 
 ``vf-drake robot-driver SCENARIO`` runs the scenario's simulated robot — the dynamic plant
 (SAP, PD servo and feedforward, as ``plant: {mode: dynamic}``) or the kinematic robot — at real
-time, and speaks :mod:`vf_drake.robot_lcm`'s protocol from the robot's side: it publishes
-``lcmt_robot_state`` on the state channel once per period and servoes to the latest position
-command from the command channel. ``vf-drake simulate SCENARIO --plant lcm`` in another process
-(or on another machine) then drives it: a dry run of the hardware path, with the controller and
-the robot apart as they are on hardware.
+time, and speaks :mod:`vf_drake.robot_lcm`'s protocol from the robot's side: once per servo
+cycle (the plant's time step, whatever the control period) it publishes ``lcmt_robot_state`` on
+the state channel and takes the latest position command from the command channel.
+``vf-drake simulate SCENARIO --plant lcm`` in another process (or on another machine) then
+drives it: a dry run of the hardware path, with the controller and the robot apart as they are
+on hardware.
 
 As a position-controlled robot's driver does, it holds where it starts (the scenario's initial
 joints) until the first command, keeps the last command when commands stop, and ignores a
@@ -33,7 +34,7 @@ from vf_drake.robot_lcm import MakeRobotStateMessage, MessagePositions
 #: The plant modes a driver simulates.
 DRIVER_PLANT_MODES = ("dynamic", "kinematic")
 
-#: A command older than this many periods is the last one: the set-point stops moving.
+#: A command older than this many control periods is the last one: the set-point stops moving.
 STOPPED_PERIODS = 2.0
 
 # LcmCommandServo's bookkeeping state: [the latest command's utime (µs), the diagram time it
@@ -61,16 +62,17 @@ class LcmCommandServo(LeafSystem):
         set_point: [q_d; v_d] (rad, m; rad/s, m/s), size 2n: q_d the latest good command
             (``q0`` before the first), v_d its rate — the change from the command before over
             their ``utime`` difference — until no new command has come for
-            :data:`STOPPED_PERIODS` periods, then 0.
+            :data:`STOPPED_PERIODS` control periods, then 0.
         commands: How many good commands were taken, size 1.
 
     Args:
         joint_names: The robot's joint names in position order (commands match by name).
         q0: Where the robot starts (rad, m), shape (n,).
-        period: How often the latest message is read (s).
+        period: How often the latest message is read (s): the servo's cycle.
+        control_period: How often commands come (s); ``period`` if None.
     """
 
-    def __init__(self, joint_names, q0, *, period: float):
+    def __init__(self, joint_names, q0, *, period: float, control_period: float | None = None):
         super().__init__()
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -78,7 +80,7 @@ class LcmCommandServo(LeafSystem):
         if q0.shape != (n,) or not np.all(np.isfinite(q0)):
             raise ScenarioError(f"the robot's start must be {n} finite joint positions")
         self._n = n
-        self._period = float(period)
+        self._stopped_after = STOPPED_PERIODS * float(control_period or period)
         self._message = self.DeclareAbstractInputPort(
             "message", AbstractValue.Make(lcmt_robot_state())
         )
@@ -101,7 +103,7 @@ class LcmCommandServo(LeafSystem):
                 set_point[n:] = (q - set_point[:n]) / elapsed
             set_point[:n] = q
             book[:] = (message.utime, now, book[_COUNT] + 1.0)
-        elif now - book[_ARRIVAL] > STOPPED_PERIODS * self._period:
+        elif now - book[_ARRIVAL] > self._stopped_after:
             set_point[n:] = 0.0  # commands stopped: hold the last one
 
     def _CalcCommands(self, context, output):
@@ -180,7 +182,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     config = scenario.plant
     model = MakeControlModel(scenario)
     names = joint_names(model.plant)
-    period = scenario.control_period
+    cycle = config.time_step  # the servo's cycle: state out, commands read
     if lcm is None:
         lcm = OpenLcm(config.lcm_url, "plant.lcm_url")
     builder = DiagramBuilder()
@@ -189,7 +191,10 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
         "driver_lcm.commands",
         LcmSubscriberSystem.Make(config.command_channel, lcmt_robot_state, interface),
     )
-    servo = builder.AddNamedSystem("servo", LcmCommandServo(names, model.q0, period=period))
+    servo = builder.AddNamedSystem(
+        "servo",
+        LcmCommandServo(names, model.q0, period=cycle, control_period=scenario.control_period),
+    )
     builder.Connect(commands.get_output_port(), servo.GetInputPort("message"))
     state, _, plant = AddSimulatedRobot(
         builder, scenario, servo.GetOutputPort("set_point"), len(names)
@@ -198,9 +203,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     builder.Connect(state, encoder.GetInputPort("state"))
     publisher = builder.AddNamedSystem(
         "driver_lcm.state",
-        LcmPublisherSystem.Make(
-            config.state_channel, lcmt_robot_state, lcm, publish_period=period
-        ),
+        LcmPublisherSystem.Make(config.state_channel, lcmt_robot_state, lcm, publish_period=cycle),
     )
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     diagram = builder.Build()
