@@ -4,9 +4,7 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
-from vf_drake.scenario import CheckScenario, LoadScenarioText
-
-from scenario_tasks import STEADY_HAND_TOOL_TIP
+from scenario_tasks import STEADY_HAND_TOOL_TIP, checked_scenario
 
 V_INTENT = np.array([0.003, -0.002, 0.001])
 W_INTENT = np.array([0.0, 0.0, 0.2])
@@ -28,8 +26,7 @@ duration: 1.6
 
 
 def free_scenario():
-    scenario = LoadScenarioText(FREE_TASK)
-    CheckScenario(scenario)
+    scenario = checked_scenario(FREE_TASK)
     return scenario
 
 

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 
 from vf_drake.diagram import MakeControlModel
-from vf_drake.scenario import LoadScenario
+from vf_drake.scenario import CheckScenario, LoadScenario, LoadScenarioText
 from vf_drake.simulation import Kinematics, RunScenario
 from vf_drake.tasks import MakeTask, TaskContext
 
@@ -16,6 +16,36 @@ tool: {model: package://vf_drake/tools/straight_tool.sdf, body: tool}
 task_frames:
   - {name: tool_tip, frame: tool_tip}
 """
+
+
+#: The tool tip's speed along the line of :func:`line_on_lcm` (m/s).
+LINE_SPEED = 0.004
+
+
+def line_on_lcm(*, duration: float, first_state_timeout: float, lcm_url: str = "memq://") -> str:
+    """A scenario file's text: the tip pushed along a line at :data:`LINE_SPEED` by the
+    scripted hand, the Steady Hand a robot over LCM (in memory by default)."""
+    return (
+        STEADY_HAND_TOOL_TIP
+        + f"""name: on_lcm
+task: !FixtureListTask
+  fixtures:
+    - {{type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0]}}
+  velocity: [{LINE_SPEED}, 0.0, 0.0]
+input: {{source: script}}
+plant: {{mode: lcm, lcm_url: "{lcm_url}", first_state_timeout: {first_state_timeout}}}
+duration: {duration}
+"""
+    )
+
+
+def checked_scenario(text: str, **plant):
+    """The scenario of YAML ``text``, with ``plant`` fields overridden, checked as a file's is."""
+    scenario = LoadScenarioText(text)
+    for name, value in plant.items():
+        setattr(scenario.plant, name, value)
+    CheckScenario(scenario)
+    return scenario
 
 
 def build_task(scenario):

@@ -28,37 +28,21 @@ from vf_drake.robot_driver import (
 )
 from vf_drake.robot_lcm import MakeRobotStateMessage
 from vf_drake.safety import Status
-from vf_drake.scenario import CheckScenario, LoadScenario, LoadScenarioText
+from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import Kinematics, RunScenario
 
-from scenario_tasks import STEADY_HAND_TOOL_TIP, brief_trial
+from scenario_tasks import LINE_SPEED, brief_trial, checked_scenario, line_on_lcm
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 H = 1e-3
-SPEED = 0.004  # m/s along the line
 NAMES = ["a", "b", "c"]
 Q0 = np.array([0.1, -0.2, 0.3])
 
-LINE_ON_LCM = (
-    STEADY_HAND_TOOL_TIP
-    + f"""name: on_lcm
-task: !FixtureListTask
-  fixtures:
-    - {{type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0]}}
-  velocity: [{SPEED}, 0.0, 0.0]
-input: {{source: script}}
-plant: {{mode: lcm, lcm_url: "memq://", first_state_timeout: 0.5}}
-duration: 0.5
-"""
-)
+LINE_ON_LCM = line_on_lcm(duration=0.5, first_state_timeout=0.5)
 
 
 def line_scenario(**plant):
-    scenario = LoadScenarioText(LINE_ON_LCM)
-    for name, value in plant.items():
-        setattr(scenario.plant, name, value)
-    CheckScenario(scenario)
-    return scenario
+    return checked_scenario(LINE_ON_LCM, **plant)
 
 
 # ------------------------------------------------------------------ the driver's systems
@@ -169,7 +153,7 @@ def test_a_scenario_drives_the_simulated_robot_at_the_speed_asked(plant_mode):
     moved, status, robot = drive(line_scenario(), plant_mode)
     assert status == Status.OK and robot.publisher.withheld == 0
     assert robot.publisher.published >= 399
-    assert moved[0] == pytest.approx(SPEED * 0.4, rel=0.05)
+    assert moved[0] == pytest.approx(LINE_SPEED * 0.4, rel=0.05)
     assert np.hypot(*moved[1:]) <= 1e-6
 
 
@@ -178,7 +162,7 @@ def test_stepping_from_the_late_measured_state_moves_the_tool_at_a_fraction_of_t
     about 1/L of the speed asked."""
     moved, status, _ = drive(line_scenario(step_from="measured"), "kinematic")
     assert status == Status.OK
-    assert 0.0 < moved[0] < 0.5 * SPEED * 0.4
+    assert 0.0 < moved[0] < 0.5 * LINE_SPEED * 0.4
 
 
 def test_stepping_from_the_command_restarts_from_a_robot_that_does_not_follow():
@@ -250,8 +234,7 @@ def test_the_controller_drives_the_driver_in_another_process_over_udp(tmp_path):
     in lcm mode here, UDP multicast between them (a port of this test's own, no loopback of
     other runs), both at real time."""
     url = f"udpm://239.255.76.67:{7700 + os.getpid() % 250}?ttl=0"
-    text = LINE_ON_LCM.replace('lcm_url: "memq://", first_state_timeout: 0.5', f'lcm_url: "{url}"')
-    text = text.replace("duration: 0.5", "duration: 1.0")
+    text = line_on_lcm(duration=1.0, first_state_timeout=5.0, lcm_url=url)
     path = tmp_path / "on_udp.yaml"
     path.write_text(text)
     driver = subprocess.Popen(

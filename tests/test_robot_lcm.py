@@ -21,11 +21,11 @@ from vf_drake.robot_lcm import (
     LcmRobotStateReceiver,
     MakeRobotStateMessage,
 )
-from vf_drake.scenario import PLANT_MODES, CheckScenario, LoadScenarioText
+from vf_drake.scenario import PLANT_MODES
 from vf_drake.simulation import Kinematics, RunScenario
 
 from mixed_arm import Q0
-from scenario_tasks import STEADY_HAND_TOOL_TIP
+from scenario_tasks import checked_scenario, line_on_lcm
 
 H = 1e-3
 PUSH = np.r_[0, 0, 0, 0.004, 0.001, 0]  # 4 mm/s along the line, 1 mm/s across it
@@ -200,24 +200,11 @@ def _tip(arm, tip, q):
 
 # ------------------------------------------------------------- a scenario on a robot over LCM
 
-LCM_SCENARIO = (
-    STEADY_HAND_TOOL_TIP
-    + """name: on_hardware
-task: !FixtureListTask
-  fixtures:
-    - {type: MoveAlongLine, name: line, frame: tool_tip, direction: [1, 0, 0]}
-  velocity: [0.004, 0.0, 0.0]
-input: {source: script}
-plant: {mode: lcm, lcm_url: "memq://", first_state_timeout: 0.05}
-duration: 0.05
-"""
-)
+LCM_SCENARIO = line_on_lcm(duration=0.05, first_state_timeout=0.05)
 
 
 def _lcm_scenario():
-    scenario = LoadScenarioText(LCM_SCENARIO)
-    CheckScenario(scenario)
-    return scenario
+    return checked_scenario(LCM_SCENARIO)
 
 
 def test_a_scenario_drives_a_robot_over_lcm():

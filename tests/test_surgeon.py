@@ -11,10 +11,9 @@ from vf_drake.diagram import MakeControlModel
 from vf_drake.inputs.config import SurgeonConfig
 from vf_drake.inputs.joystick import apply_dead_zone
 from vf_drake.inputs.surgeon import HandOnJoystick, HandOnMaster, SimulatedSurgeon
-from vf_drake.scenario import CheckScenario, LoadScenarioText
 from vf_drake.tasks import MakeTask, TaskContext
 
-from scenario_tasks import STEADY_HAND_TOOL_TIP
+from scenario_tasks import STEADY_HAND_TOOL_TIP, checked_scenario
 
 LINE_TASK = (
     STEADY_HAND_TOOL_TIP
@@ -31,8 +30,7 @@ QUIET = dict(tremor_amplitude=0.0, tremor_angular_amplitude=0.0, drift_speed=0.0
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = LoadScenarioText(LINE_TASK)
-    CheckScenario(scenario)
+    scenario = checked_scenario(LINE_TASK)
     model = MakeControlModel(scenario)
     task = MakeTask(scenario.task, TaskContext(model.plant, model.q0, model.task_frames, None))
     return model, task

@@ -7,11 +7,10 @@ import pytest
 
 from vf_drake.kinematics import FrameKinematics, TaskFrame
 from vf_drake.logs import ARRAYS, TrialLog
-from vf_drake.scenario import CheckScenario, LoadScenarioText
 from vf_drake.simulation import RunScenario
 from vf_drake.tremor import TremorAttenuation, accumulated_rotation, band_power, trial_attenuation
 
-from scenario_tasks import STEADY_HAND_TOOL_TIP
+from scenario_tasks import STEADY_HAND_TOOL_TIP, checked_scenario
 
 FS = 1000.0
 
@@ -32,8 +31,7 @@ trials: 3
 
 
 def line_scenario():
-    scenario = LoadScenarioText(LINE_TASK)
-    CheckScenario(scenario)
+    scenario = checked_scenario(LINE_TASK)
     return scenario
 
 

@@ -140,7 +140,7 @@ class ForceSensorReading(LeafSystem):
         else:
             self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
-        if not self._real:
+        if not self._real:  # after robot_state: the simulated sensor's ports keep their order
             self._noise = self.DeclareVectorInputPort("noise", 6)
         # [tare (6); 1 once tared].
         self._tare = self.DeclareDiscreteState(7)
@@ -176,19 +176,20 @@ class ForceSensorReading(LeafSystem):
         is good: fresh, finite and within range) at the context's state."""
         self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
         R_WS = self._sensor.X_WF(self._plant_context).rotation().matrix()
+        weight = None if self._weight_W is None else self._payload_S(R_WS)
         if self._real:
             raw = np.array(self._reading.Eval(context))
             fresh = self._reading_valid.Eval(context)[0] >= 0.5
         else:
             W = self._wrench.Eval(context)
             raw = twist(R_WS.T @ W[:3], R_WS.T @ W[3:])
-            if self._weight_W is not None:
-                raw += self._payload_S(R_WS)  # the simulated handle weighs on the sensor too
+            if weight is not None:
+                raw += weight  # the simulated handle weighs on the sensor too
             raw += self._bias + self._sigma * self._noise.Eval(context)
             fresh = True
         good = bool(fresh and np.all(np.isfinite(raw)) and np.all(np.abs(raw) <= self._range))
-        if self._weight_W is not None:
-            raw -= self._payload_S(R_WS)
+        if weight is not None:
+            raw -= weight
         return raw, R_WS, good
 
     def _measure(self, context):
