@@ -11,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from vf_drake.diagram import BuildSimulation, MakeControlModel
-from vf_drake.errors import ScenarioError
+from vf_drake.errors import FixtureError, ScenarioError
 from vf_drake.inputs.config import ForceSensorConfig
 from vf_drake.inputs.force_sensor import ForceSensor
 from vf_drake.inputs.force_torque_lcm import LcmForceTorqueReceiver, MakeForceTorqueMessage
@@ -206,6 +206,14 @@ def test_the_sensor_is_tared_on_its_first_good_reading_and_invalid_until_then():
     measured, _, valid = sensor_at(plant, config, [(q0, saturated, 0.01), (q0, BIAS, 0.02)])
     assert valid[0] == 1.0
     np.testing.assert_allclose(measured, 0.0, atol=1e-15)  # the bias is the tare
+
+
+@pytest.mark.parametrize(
+    "period, timeout, what", [(0.0, 0.005, "period"), (H, float("nan"), "timeout")]
+)
+def test_the_receiver_refuses_a_period_or_timeout_not_finite_and_positive(period, timeout, what):
+    with pytest.raises(FixtureError, match=f"the F/T reading's {what} must be finite and > 0 s"):
+        LcmForceTorqueReceiver(period=period, timeout=timeout)
 
 
 def test_the_receiver_decodes_torque_first_and_ages_its_readings():

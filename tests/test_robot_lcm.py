@@ -186,7 +186,7 @@ def test_the_first_state_is_awaited_and_without_one_nothing_starts(rig, arm, tip
 
 
 def test_bad_settings_are_refused(arm):
-    with pytest.raises(FixtureError, match="timeout must be finite and > 0"):
+    with pytest.raises(FixtureError, match="the robot state's timeout must be finite and > 0"):
         LcmRobotStateReceiver(joint_names(arm), period=H, timeout=0.0)
 
 

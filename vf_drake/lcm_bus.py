@@ -62,11 +62,20 @@ class MessageFreshness:
         message_port: Its abstract input port of the latest message.
         stamp: ``stamp(message)``: the message's sender time (any unit), or None for the
             subscriber's default message (none has arrived).
-        period: How often the stamp is recorded (s).
+        period: How often the stamp is recorded (s), finite and > 0.
         timeout: The staleness timeout (s of diagram time), finite and > 0.
+        what: What the messages are, for the error message ("the robot state").
+
+    Raises:
+        FixtureError: A period or timeout that is not finite and > 0.
     """
 
-    def __init__(self, system, message_port, stamp, *, period: float, timeout: float):
+    def __init__(self, system, message_port, stamp, *, period: float, timeout: float, what: str):
+        from vf_drake.errors import FixtureError
+
+        for name, value in (("period", period), ("timeout", timeout)):
+            if not (math.isfinite(value) and value > 0):
+                raise FixtureError(f"{what}'s {name} must be finite and > 0 s; got {value}")
         self._port = message_port
         self._stamp = stamp
         self.timeout = float(timeout)

@@ -73,8 +73,6 @@ class LcmRobotStateReceiver(LeafSystem):
 
     def __init__(self, joint_names: list[str], *, period: float, timeout: float):
         super().__init__()
-        if not (math.isfinite(timeout) and timeout > 0):
-            raise FixtureError(f"the robot state timeout must be finite and > 0 s; got {timeout}")
         self.joint_names = list(joint_names)
         self.timeout = float(timeout)
         n = len(self.joint_names)
@@ -88,6 +86,7 @@ class LcmRobotStateReceiver(LeafSystem):
             lambda message: message.utime if message.num_joints else None,
             period=period,
             timeout=self.timeout,
+            what="the robot state",
         )
         self.DeclareVectorOutputPort("robot_state", 2 * n, self._CalcState)
         self.DeclareVectorOutputPort("state_time", 1, self._CalcTime)

@@ -22,7 +22,6 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
-from vf_drake.errors import ScenarioError
 from vf_drake.lcm_bus import MessageFreshness
 
 
@@ -53,16 +52,11 @@ class LcmForceTorqueReceiver(LeafSystem):
         timeout: Staleness (s of the diagram's time), finite and > 0.
 
     Raises:
-        ScenarioError: A period or timeout that is not finite and > 0.
+        FixtureError: A period or timeout that is not finite and > 0.
     """
 
     def __init__(self, *, period: float, timeout: float):
         super().__init__()
-        for name, value in (("period", period), ("timeout", timeout)):
-            if not (math.isfinite(value) and value > 0):
-                raise ScenarioError(
-                    f"the F/T reading's {name} must be finite and > 0 s; got {value}"
-                )
         self._message = self.DeclareAbstractInputPort(
             "message", AbstractValue.Make(lcmt_force_torque())
         )
@@ -73,6 +67,7 @@ class LcmForceTorqueReceiver(LeafSystem):
             lambda message: message.timestamp if message.timestamp > 0 else None,
             period=period,
             timeout=timeout,
+            what="the F/T reading",
         )
         self.DeclareVectorOutputPort("reading", 6, self._CalcReading)
         self.DeclareVectorOutputPort("reading_valid", 1, self._CalcValid)
