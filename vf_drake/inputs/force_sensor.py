@@ -18,10 +18,18 @@ before the command reaches the controller.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    ValueProducer,
+)
 from pydrake.systems.primitives import LinearSystem, RandomSource
 from scipy import signal
 
@@ -144,9 +152,19 @@ class ForceSensorReading(LeafSystem):
             self._noise = self.DeclareVectorInputPort("noise", 6)
         # [tare (6); 1 once tared].
         self._tare = self.DeclareDiscreteState(7)
-        self.DeclareVectorOutputPort("measured_wrench", 6, self._CalcMeasured)
-        self.DeclareVectorOutputPort("desired_twist", 6, self._CalcTwist)
-        self.DeclareVectorOutputPort("valid", 1, self._CalcValid)
+        # Each output reads one sample: the reading and the sensor's pose are computed once.
+        self._measurement = self.DeclareCacheEntry(
+            "measurement",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._CalcMeasurement),
+            {self.all_input_ports_ticket(), self.discrete_state_ticket(self._tare)},
+        )
+        self.DeclareVectorOutputPort(
+            "measured_wrench", 6, self._CalcMeasured, {self._measurement.ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "desired_twist", 6, self._CalcTwist, {self._measurement.ticket()}
+        )
+        self.DeclareVectorOutputPort("valid", 1, self._CalcValid, {self._measurement.ticket()})
         self.DeclareInitializationDiscreteUpdateEvent(self._Tare)
         if self._real:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Tare)
@@ -192,20 +210,23 @@ class ForceSensorReading(LeafSystem):
             raw -= weight
         return raw, R_WS, good
 
-    def _measure(self, context):
-        """Returns (measured wrench in sensor axes, R_WS, valid) at the context's state."""
+    def _CalcMeasurement(self, context, value: AbstractValue):
         compensated, R_WS, good = self._compensated(context)
         tare = context.get_discrete_state(self._tare).value()
-        return compensated - tare[:6], R_WS, good and tare[6] == 1.0
+        p_WS = self._sensor.X_WF(self._plant_context).translation()
+        p_WC = self._command.X_WF(self._plant_context).translation()
+        value.set_value(
+            _Measurement(compensated - tare[:6], R_WS, p_WC - p_WS, good and tare[6] == 1.0)
+        )
 
     def _CalcMeasured(self, context, output: BasicVector):
-        output.SetFromVector(self._measure(context)[0])
+        output.SetFromVector(self._measurement.Eval(context).wrench_S)
 
     def _CalcValid(self, context, output: BasicVector):
-        output.SetFromVector([1.0 if self._measure(context)[2] else 0.0])
+        output.SetFromVector([1.0 if self._measurement.Eval(context).valid else 0.0])
 
     def _CalcTwist(self, context, output: BasicVector):
-        measured, R_WS, valid = self._measure(context)
+        measured, R_WS, p_SC_W, valid = self._measurement.Eval(context)
         if not valid:
             # Zero, not NaN: the filter downstream must stay finite through a dropout.
             output.SetFromVector(np.zeros(6))
@@ -215,9 +236,23 @@ class ForceSensorReading(LeafSystem):
         omega = self._k_w * tau_W
         v_S = self._k_v * f_W
         # The handle S moves at [ω; v_S]; the command frame C, rigidly attached, at v_S + ω × p_SC.
-        p_WS = self._sensor.X_WF(self._plant_context).translation()
-        p_WC = self._command.X_WF(self._plant_context).translation()
-        output.SetFromVector(twist(omega, v_S + cross3(omega, p_WC - p_WS)))
+        output.SetFromVector(twist(omega, v_S + cross3(omega, p_SC_W)))
+
+
+class _Measurement(NamedTuple):
+    """One sample of the sensor, as its outputs read it (a cache entry of the context).
+
+    Attributes:
+        wrench_S: The hand's wrench in sensor axes, [τ; f] (N·m, N), shape (6,).
+        R_WS: The sensor's orientation in world, shape (3, 3).
+        p_SC_W: From the sensor's origin to the command frame's, in world (m), shape (3,).
+        valid: Tared, and the raw reading fresh, finite and within range.
+    """
+
+    wrench_S: np.ndarray
+    R_WS: np.ndarray
+    p_SC_W: np.ndarray
+    valid: bool
 
 
 class ForceSensor(Diagram):
