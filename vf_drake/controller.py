@@ -76,8 +76,10 @@ class VirtualFixtureController(LeafSystem):
             answered; ``bound_active`` is 1 unless the step is the objective's own minimiser
             (a bound or the box binds, or the solver ran; :mod:`vf_drake.program`).
         fixture_errors: Each fixture's signed error (m or rad), size F, in
-            ``problem.fixtures`` order; NaN for fixtures of inactive phases.
-        goal_errors: The active phase's goal errors (m or rad), size G (padded with 0).
+            ``problem.fixtures`` order; NaN for fixtures of inactive phases, and before the
+            first tick.
+        goal_errors: The active phase's goal errors (m or rad), size G (padded with 0); NaN
+            before the first tick.
         status_report: The last :class:`~vf_drake.safety.TickReport` (abstract), with the
             reason and the fixtures involved.
 
@@ -169,8 +171,9 @@ class VirtualFixtureController(LeafSystem):
         # status: STATUS_FIELDS; clock: the hold latch and the time of the last tick (−1: none).
         self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._clock_state = self.DeclareDiscreteState(np.array([0.0, -1.0, math.nan]))
-        self._errors_state = self.DeclareDiscreteState(num_fixtures)  # a problem has ≥ 1
-        self._goals_state = self.DeclareDiscreteState(max(num_goals, 1))
+        # NaN until the first tick: no error has been measured (a problem has ≥ 1 fixture).
+        self._errors_state = self.DeclareDiscreteState(np.full(num_fixtures, math.nan))
+        self._goals_state = self.DeclareDiscreteState(np.full(max(num_goals, 1), math.nan))
         # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
         self._reading_state = self.DeclareDiscreteState(np.r_[np.zeros(n), -1.0])
         limits = self.problem.joint_limits

@@ -20,8 +20,8 @@ class Sequencer(LeafSystem):
 
     The first check in every phase (and at the start) is skipped: the controller's
     ``goal_errors`` port holds the errors of its previous tick, which was still in the
-    previous phase (or, at the start, the port's initial zeros), so comparing them with the new
-    phase's thresholds could count a goal as met that was never measured.
+    previous phase (or, at the start, none: the port's initial NaN), so comparing them with the
+    new phase's thresholds could count a goal as met that was never measured.
 
     .. pydrake_system::
 
