@@ -138,3 +138,36 @@ def test_the_simulated_plant_has_no_contact_geometry_on_the_phantoms():
     assert count(*simulated, "tool", Role.kProximity) > 0
     model = (sim.model.plant, sim.model.scene_graph)
     assert count(*model, "sinus_passage", Role.kProximity) > 0
+
+
+#: The scripted hand pushes the tip down at 20 mm/s onto a plane 3 mm below it (the tip starts
+#: at z = 0.29 m), then holds it there.
+PLANE_SCENARIO = """
+description: push down onto a plane
+task_frames: [{name: tip, frame: tool_tip}]
+task: !FixtureListTask
+  fixtures:
+    - {type: StayAbovePlane, name: floor, frame: tip, point: [0, 0, 0.287], normal: [0, 0, 1]}
+  velocity: [0.0, 0.0, -0.02]
+input: {source: script}
+duration: 0.4
+"""
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+def test_a_planes_metric_is_the_depth_below_it_not_the_height_above(tmp_path, mode):
+    path = tmp_path / "plane.yaml"
+    path.write_text(PLANE_SCENARIO)
+    scenario = LoadScenario(path)
+    scenario.plant.mode = mode
+    result = RunScenario(scenario, progress=False)
+    log = result.logs[0]
+    (column,) = np.flatnonzero(np.array(log.meta["fixtures"]) == "floor")
+    height = log.fixture_errors[log.status[:, 2] > 0, column]  # the ticks' rows
+    assert height[0] == pytest.approx(3e-3, abs=1e-5)  # starts 3 mm above the plane
+    assert abs(height[-1]) < 1e-5  # pushed down onto it
+    # The metric is the depth below the plane: |height| would report 3 mm, the start's.
+    depth = max(0.0, -float(np.min(height)))
+    assert result.metrics["errors"]["fixture.floor"]["max"] == pytest.approx(depth * 1e3)
+    # The command stops on the plane; a dynamic robot's servo overshoots it by ~0.03 mm.
+    assert depth < (1e-9 if mode == "kinematic" else 5e-5)

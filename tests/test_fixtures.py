@@ -22,6 +22,7 @@ from vf_drake import (
     Status,
     StayAbovePlane,
     StayOnPoint,
+    TaskFrame,
     VirtualFixtureProblem,
 )
 from vf_drake.polyhedra import facets_for
@@ -313,3 +314,14 @@ def test_fixture_parameters_are_validated(tip):
         StayOnPoint("p", tip, [0, 0, 0], weight=0)
     with pytest.raises(FixtureError, match="recovery must be 'approach' or 'strict'"):
         StayOnPoint("p", tip, [0, 0, 0], recovery="sometimes")
+
+
+def test_a_planes_error_size_is_the_depth_below_it_or_on_it_the_distance():
+    frame = TaskFrame("tip", "tool_tip")
+    heights = np.array([0.4, 0.0, -2e-3])  # above, on, below (m)
+    half_space = StayAbovePlane("floor", frame, [0, 0, 0], [0, 0, 1])
+    np.testing.assert_array_equal(half_space.error_size(heights), [0.0, 0.0, 2e-3])
+    band = StayAbovePlane("band", frame, [0, 0, 0], [0, 0, 1], on_plane_tolerance=1e-3)
+    np.testing.assert_array_equal(band.error_size(heights), [0.4, 0.0, 2e-3])
+    on_point = StayOnPoint("pivot", frame, [0, 0, 0])
+    np.testing.assert_array_equal(on_point.error_size(-heights), np.abs(heights))

@@ -12,8 +12,9 @@ Layout::
 
 For each error, ``mean`` and ``std`` are across trials of each trial's mean (the paper reports
 five trials so), and ``max`` is the largest value over all ticks of all trials. Every fixture's
-error is included (mm or deg), with the task's own metrics. The tremor attenuation (dB, across
-trials; ``min`` is the worst trial) is from :mod:`vf_drake.tremor`.
+error is included (mm or deg) as its size, :meth:`~vf_drake.fixtures.base.Fixture.error_size`
+(|error|; for a plane's half-space, the depth below it), with the task's own metrics. The tremor
+attenuation (dB, across trials; ``min`` is the worst trial) is from :mod:`vf_drake.tremor`.
 """
 
 import math
@@ -33,11 +34,13 @@ def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
         series = {}
         for i, name in enumerate(log.meta.get("fixtures", [])):
             column = log.fixture_errors[:, i]
-            column = np.abs(column[np.isfinite(column)])
-            rotation = getattr(fixtures.get(name), "acts_on", "translation") == "rotation"
-            series[f"fixture.{name}"] = (
-                Series(np.degrees(column), "deg") if rotation else Series(column * 1e3, "mm")
-            )
+            column = column[np.isfinite(column)]
+            fixture = fixtures.get(name)
+            if fixture is None:  # a log of another task's fixture: its size in SI units
+                series[f"fixture.{name}"] = Series(np.abs(column), "m or rad")
+                continue
+            scale, unit = fixture.error_unit
+            series[f"fixture.{name}"] = Series(fixture.error_size(column) * scale, unit)
         series.update(task.metrics(log.robot_read(), kinematics))
         per_trial.append(series)
     status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)

@@ -16,15 +16,24 @@ def save(fig, path) -> None:
     plt.close(fig)
 
 
-def plot_fixture_errors(logs, path) -> None:
-    """Each fixture's error against time, one panel per fixture, every trial overlaid."""
+def plot_fixture_errors(logs, fixtures, path) -> None:
+    """Each fixture's signed error against time, one panel per fixture, every trial overlaid.
+
+    Args:
+        logs: The trials' :class:`~vf_drake.logs.TrialLog`.
+        fixtures: The task's fixtures by name (their units; a name not there is shown in SI).
+        path: The image file to write.
+    """
     names = logs[0].meta.get("fixtures", [])
     fig, axes = plt.subplots(max(len(names), 1), 1, figsize=(7, 1.8 * max(len(names), 1) + 0.6))
     axes = np.atleast_1d(axes)
     for i, (ax, name) in enumerate(zip(axes, names)):
+        fixture = fixtures.get(name)
+        scale, unit = fixture.error_unit if fixture is not None else (1.0, "m or rad")
         for log in logs:
-            ax.plot(log.t, np.abs(log.fixture_errors[:, i]) * 1e3, lw=0.8)
-        ax.set_ylabel(f"|{name}| (mm or mrad)")
+            ax.plot(log.t, log.fixture_errors[:, i] * scale, lw=0.8)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.set_ylabel(f"{name} ({unit})")
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(logs[0].meta.get("scenario", ""))
     save(fig, path)
