@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.logs import LoadLogs
@@ -88,6 +89,23 @@ def test_bad_scenario_prints_one_line_and_exits_2(tmp_path):
     assert run.stderr.strip().splitlines() == [
         f"vf-drake: error: {bad}: field 'control_period': must be a finite number > 0; got -1.0"
     ]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--trials", "0"], "field 'trials': must be an integer from 1 to 1000; got 0"),
+        (["--seed", "-3"], "field 'seed': must be an integer from 0 to 4294967295; got -3"),
+        # Drake's RandomGenerator would wrap the second trial's seed to 0: the first's stream.
+        (
+            ["--seed", "4294967295", "--trials", "2"],
+            "field 'seed': must be an integer from 0 to 4294967294; got 4294967295",
+        ),
+    ],
+)
+def test_bad_trials_or_seed_are_a_clear_error(capsys, argv, message):
+    assert main(["simulate", "virtual_rcm", "--duration", "0.01", *argv]) == 2
+    assert capsys.readouterr().err.strip().endswith(message)
 
 
 def test_missing_scenario_is_a_clear_error(capsys):

@@ -113,7 +113,11 @@ REFUSED_ON_LOAD = [
     ("duration_inf", "duration: .inf\n", "field 'duration': must be a finite number > 0"),
     ("duration_minus_inf", "duration: -.inf\n", "field 'duration': must be a finite number > 0"),
     ("trials_huge", "trials: 100000000\n", "field 'trials': must be an integer from 1 to 1000"),
-    ("seed_negative", "seed: -1\n", "field 'seed': must be an integer ≥ 0"),
+    (
+        "seed_negative",
+        "seed: -1\n",
+        "field 'seed': must be an integer from 0 to 4294967295; got -1",
+    ),
     ("time_step_zero", "plant: {time_step: 0}\n", "field 'plant.time_step': must be a finite"),
     (
         "rate_scale_huge",

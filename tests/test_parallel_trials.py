@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from vf_drake.cli import DIAGRAMS_DIR
+from vf_drake.errors import ScenarioError
 from vf_drake.logs import LoadLogs
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
@@ -41,3 +42,17 @@ def test_parallel_trials_log_what_serial_trials_log(tmp_path):
 def test_jobs_must_be_a_positive_integer(jobs):
     with pytest.raises(ValueError, match="jobs must be an integer"):
         RunScenario(_scenario(), trials=2, progress=False, jobs=jobs)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"trials": 0}, "argument trials: must be an integer from 1 to 1000; got 0"),
+        ({"trials": 2.0}, "argument trials: must be an integer from 1 to 1000; got 2.0"),
+        ({"seed": -1}, "argument seed: must be an integer from 0 to 4294967295; got -1"),
+    ],
+)
+def test_trials_and_seed_overrides_are_checked_as_a_scenarios_are(overrides, message):
+    with pytest.raises(ScenarioError) as e:
+        RunScenario(_scenario(), progress=False, **overrides)
+    assert str(e.value) == message

@@ -123,7 +123,13 @@ def _simulate(args) -> int:
     from vf_drake.simulation import Kinematics, RunScenario
 
     path = ScenarioPath(args.scenario)
-    scenario = LoadScenario(path, duration=args.duration, control_period=args.control_period)
+    scenario = LoadScenario(
+        path,
+        duration=args.duration,
+        control_period=args.control_period,
+        trials=args.trials,
+        seed=args.seed,
+    )
     if args.plant:
         scenario.plant.mode = args.plant
     _SetLcmUrl(scenario, args.lcm_url)
@@ -138,8 +144,6 @@ def _simulate(args) -> int:
     try:
         result = RunScenario(
             scenario,
-            trials=args.trials,
-            seed=args.seed,
             meshcat=meshcat,
             record=args.record,
             log_path=args.log,

@@ -19,7 +19,7 @@ from pathlib import Path
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 
-from vf_drake.checks import choice, non_negative, positive, vector
+from vf_drake.checks import choice, integer, non_negative, positive, vector
 from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
@@ -29,6 +29,9 @@ from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
 
 PLANT_MODES = ("kinematic", "dynamic", "lcm")
+
+#: The most trials one run may have.
+MAX_TRIALS = 1000
 
 #: Largest scenario file read (bytes): a scenario is a few kB; a bigger file is refused unread.
 MAX_SCENARIO_BYTES = 1 << 20
@@ -264,6 +267,14 @@ def LoadScenarioText(text: str, *, origin: str = "<string>") -> Scenario:
     return scenario
 
 
+def check_trials(fail, trials, seed) -> None:
+    """The number of trials (an integer from 1 to :data:`MAX_TRIALS`) and the first trial's
+    seed (an integer ≥ 0 whose last trial's, seed + trials − 1, fits Drake's 32-bit
+    ``RandomGenerator``, which would silently wrap it); ``fail(field, message)`` on a bad one."""
+    integer(fail, "trials", trials, 1, MAX_TRIALS)
+    integer(fail, "seed", seed, 0, 2**32 - trials)
+
+
 def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     """Checks values the schema cannot (ranges, choices, references); raises ScenarioError."""
 
@@ -286,10 +297,7 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
 
         choice(fail, "plant.step_from", scenario.plant.step_from, STEP_FROM)
     positive(fail, "plant.resync_steps", scenario.plant.resync_steps, upper=1000.0)
-    if not isinstance(scenario.trials, int) or not 1 <= scenario.trials <= 1000:
-        fail("trials", f"must be an integer from 1 to 1000; got {scenario.trials!r}")
-    if not isinstance(scenario.seed, int) or scenario.seed < 0:
-        fail("seed", f"must be an integer ≥ 0; got {scenario.seed!r}")
+    check_trials(fail, scenario.trials, scenario.seed)
     positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=10.0)
     non_negative(fail, "robot.regularization", scenario.robot.regularization, upper=1.0)
     non_negative(fail, "noise.encoder", scenario.noise.encoder, upper=0.01)

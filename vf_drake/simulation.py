@@ -18,9 +18,11 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 
 from vf_drake.diagram import BuildSimulation
+from vf_drake.errors import ScenarioError
 from vf_drake.kinematics import TaskFrameEvaluator, joint_names
 from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
+from vf_drake.scenario import check_trials
 
 #: Simulated seconds between progress updates (and chances to stop cleanly).
 CHUNK = 0.25
@@ -91,10 +93,13 @@ def RunScenario(
             the cores are a loaded machine's.
 
     Raises:
+        ScenarioError: ``trials`` or ``seed`` out of range (as a scenario's, see
+            :func:`~vf_drake.scenario.check_trials`).
         ValueError: ``jobs`` is not an integer ≥ 1.
     """
     trials = scenario.trials if trials is None else trials
     seed = scenario.seed if seed is None else seed
+    check_trials(_argument_error, trials, seed)
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise ValueError(f"jobs must be an integer ≥ 1; got {jobs!r}")
     if scenario.plant.mode == "lcm":
@@ -133,6 +138,10 @@ def RunScenario(
     kinematics = Kinematics(simulations[0].model.plant)
     metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics)
     return RunResult(logs, metrics, simulations, wall)
+
+
+def _argument_error(name: str, message: str):
+    raise ScenarioError(f"argument {name}: {message}")
 
 
 def _RunInProcesses(scenario, seed, input_source, trials, jobs, bar, logs, wall) -> None:
