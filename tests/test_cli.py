@@ -108,6 +108,24 @@ def test_bad_trials_or_seed_are_a_clear_error(capsys, argv, message):
     assert capsys.readouterr().err.strip().endswith(message)
 
 
+def test_unwritable_outputs_are_refused_before_the_run(tmp_path, capsys):
+    argv = ["simulate", "virtual_rcm", "--duration", "0.01", "--quiet"]
+    assert main([*argv, "--plot", str(tmp_path / "fig.bogus")]) == 2
+    assert "argument --plot: the file's extension must be 'avif'," in capsys.readouterr().err
+    assert main([*argv, "--metrics", str(tmp_path)]) == 2  # a folder
+    assert f"argument --metrics: cannot write {tmp_path}" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main([*argv, "--log", str(blocker / "log.npz")]) == 2  # a file in the way
+    assert "argument --log: cannot make" in capsys.readouterr().err
+    assert main(["bench", "--quick", "--json", str(tmp_path)]) == 2  # refused before measuring
+    assert f"argument --json: cannot write {tmp_path}" in capsys.readouterr().err
+    # A new folder is made; the figure's extension may be in capitals.
+    figure = tmp_path / "new" / "folder" / "fig.PNG"
+    assert main([*argv, "--plot", str(figure)]) == 0
+    assert figure.stat().st_size > 0
+
+
 def test_missing_scenario_is_a_clear_error(capsys):
     assert main(["simulate", "no_such_scenario"]) == 2
     assert "no_such_scenario: no such scenario file" in capsys.readouterr().err

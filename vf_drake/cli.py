@@ -6,11 +6,12 @@ line and exit with status 2; they never print a traceback.
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
 
-from vf_drake.errors import ScenarioError, VfDrakeError
+from vf_drake.errors import ScenarioError, VfDrakeError, format_choices
 from vf_drake.inputs.config import INPUT_SOURCES
 
 #: Where the shipped scenarios live.
@@ -123,6 +124,7 @@ def _simulate(args) -> int:
     from vf_drake.simulation import Kinematics, RunScenario
 
     path = ScenarioPath(args.scenario)
+    _CheckOutputs(args)
     scenario = LoadScenario(
         path,
         duration=args.duration,
@@ -163,6 +165,41 @@ def _simulate(args) -> int:
     if not args.quiet:
         print(FormatMetrics(result.metrics))
     return 0
+
+
+def _CheckOutputs(args) -> None:
+    """Every output file can be written and a plot's format is known, before the run: a bad
+    name must not cost a long run's results."""
+    for option, value in (
+        ("--metrics", args.metrics),
+        ("--log", args.log),
+        ("--plot", args.plot),
+        ("--record", args.record),
+    ):
+        _CheckWritable(option, value)
+    if args.plot:
+        from matplotlib.figure import Figure
+
+        formats = Figure().canvas.get_supported_filetypes()
+        suffix = Path(args.plot).suffix.lstrip(".").lower()
+        if suffix not in formats:
+            raise ScenarioError(
+                f"argument --plot: the file's extension must be "
+                f"{format_choices(sorted(formats))}; got {args.plot!r}"
+            )
+
+
+def _CheckWritable(option: str, value: str | None) -> None:
+    """The file ``value`` (None: not asked for) can be written; its folder is made if need be."""
+    if value is None:
+        return
+    folder = Path(value).resolve().parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ScenarioError(f"argument {option}: cannot make {folder}: {e.strerror}") from None
+    if Path(value).is_dir() or not os.access(folder, os.W_OK):
+        raise ScenarioError(f"argument {option}: cannot write {value}")
 
 
 def _SetLcmUrl(scenario, url) -> None:
@@ -214,6 +251,7 @@ def _list(args) -> int:
 def _bench(args) -> int:
     from vf_drake.bench import RunBench
 
+    _CheckWritable("--json", args.json)
     return RunBench(json_path=args.json, quick=args.quick)
 
 
