@@ -150,6 +150,35 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
     _assert_holds(problem.Solve(Q0, np.zeros(6), H, phase=3), Status.INPUT_INVALID)
 
 
+@pytest.mark.parametrize(
+    "q, V, period, message",
+    [
+        (Q0[:-1], np.zeros(6), H, r"q must have shape \(7,\); got \(6,\)"),
+        (Q0[:, None], np.zeros(6), H, r"q must have shape \(7,\); got \(7, 1\)"),
+        (Q0, np.zeros(5), H, r"V_user must be \[ω; v\], shape \(6,\); got \(5,\)"),
+        (Q0, None, H, r"V_user must be \[ω; v\], shape \(6,\); got \(\)"),
+        (Q0, np.zeros(6), 0.0, "the period must be finite and > 0 s; got 0.0"),
+        (Q0, np.zeros(6), math.nan, "the period must be finite and > 0 s; got nan"),
+    ],
+)
+def test_malformed_arguments_are_a_clear_error_not_a_crash(
+    arm, tip, tip_kinematics, q, V, period, message
+):
+    # A q of the wrong size would abort the interpreter in Drake's SetPositions.
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
+    with pytest.raises(FixtureError, match=message):
+        problem.Solve(q, V, period)
+
+
+def test_frame_kinematics_refuses_a_q_of_the_wrong_size(arm, tip, tip_kinematics):
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
+    with pytest.raises(FixtureError, match=r"q must have shape \(7,\); got \(8,\)"):
+        problem.FrameKinematics(np.r_[Q0, 0.0], tip.name)
+    np.testing.assert_allclose(
+        problem.FrameKinematics(list(Q0), tip.name).p_WF, tip_kinematics.p_WF
+    )
+
+
 def test_status_reasons_and_motion():
     assert Status.NEAR_SINGULAR.reason == "near_singular"
     assert Status.OK.moves and Status.RELAXED.moves

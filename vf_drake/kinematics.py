@@ -115,6 +115,18 @@ class TaskFrameEvaluator:
         return FrameKinematics(X_WF[:, 3], R_WF, R_WF @ self._axis_F, None)
 
 
+def checked_positions(q, n: int) -> np.ndarray:
+    """q as a float array of shape (n,), for ``SetPositions``.
+
+    Raises:
+        FixtureError: q has another shape; Drake's ``SetPositions`` would abort the process.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape != (n,):
+        raise FixtureError(f"q must have shape ({n},); got {q.shape}")
+    return q
+
+
 def _find_frame(plant, name: str, model_instance: str | None):
     """Returns the plant frame (or body frame) called ``name``, with a clear error if absent."""
     if model_instance is not None:

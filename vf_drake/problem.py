@@ -24,6 +24,7 @@ from vf_drake.kinematics import (
     TaskFrame,
     TaskFrameEvaluator,
     check_one_dof_joints,
+    checked_positions,
 )
 from vf_drake.program import FixtureProgram
 from vf_drake.safety import SafetyLimits, Status, TickReport
@@ -206,6 +207,7 @@ class VirtualFixtureProblem:
         self._no_errors = np.full(len(self.fixtures), np.nan)
         self._no_goals = np.zeros(self.max_goals)
         self._zero6 = np.zeros(6)
+        self._n = plant.num_positions()
 
     @property
     def num_joints(self) -> int:
@@ -234,16 +236,25 @@ class VirtualFixtureProblem:
 
         Returns:
             The :class:`TickResult`; ``report.dq`` is the step to command (zero on a hold).
+
+        Raises:
+            FixtureError: q, V_user or the period is malformed: a caller's error, not the
+                robot's (non-finite values are not: they hold, as NON_FINITE).
         """
         if not 0 <= phase < len(self.phases):
             message = f"phase {phase} is not in 0..{len(self.phases) - 1}"
             return self._Held(Status.INPUT_INVALID, message)
+        q = checked_positions(q, self._n)
+        if not (period > 0.0 and math.isfinite(period)):
+            raise FixtureError(f"the period must be finite and > 0 s; got {period}")
         if not math.isfinite(float(q.sum())):
             return self._Held(Status.NON_FINITE, "the measured joint positions are not finite")
         context = self._context
         self.plant.SetPositions(context, q)
         kinematics = {name: ev.Calc(context) for name, ev in self._phase_evaluators[phase]}
         V_user = np.asarray(V_user, dtype=float)
+        if V_user.shape != (6,):
+            raise FixtureError(f"V_user must be [ω; v], shape (6,); got {V_user.shape}")
         # Six Python floats: cheaper to test and to take norms of than a small array.
         user = V_user.tolist()
         # The sum is the fast test; finite entries whose sum overflows (1e308) are finite, and
@@ -314,7 +325,7 @@ class VirtualFixtureProblem:
 
     def FrameKinematics(self, q: np.ndarray, frame_name: str) -> FrameKinematics:
         """Returns the named task frame's kinematics at q (for metrics and visualization)."""
-        self.plant.SetPositions(self._context, q)
+        self.plant.SetPositions(self._context, checked_positions(q, self._n))
         return self._evaluators[frame_name].Calc(self._context)
 
     def fixture_names(self) -> list[str]:

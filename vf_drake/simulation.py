@@ -19,7 +19,7 @@ from pydrake.systems.analysis import Simulator
 
 from vf_drake.diagram import BuildSimulation
 from vf_drake.errors import ScenarioError
-from vf_drake.kinematics import TaskFrameEvaluator, joint_names
+from vf_drake.kinematics import TaskFrameEvaluator, checked_positions, joint_names
 from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
 from vf_drake.scenario import check_trials
@@ -58,6 +58,7 @@ class Kinematics:
         evaluator = self._evaluators.get(frame.name)
         if evaluator is None:
             evaluator = self._evaluators[frame.name] = TaskFrameEvaluator(self._plant, frame)
+        q = checked_positions(q, self._plant.num_positions())
         self._plant.SetPositions(self._context, q)
         return evaluator.Calc(self._context)
 
