@@ -325,3 +325,18 @@ def test_a_planes_error_size_is_the_depth_below_it_or_on_it_the_distance():
     np.testing.assert_array_equal(band.error_size(heights), [0.4, 0.0, 2e-3])
     on_point = StayOnPoint("pivot", frame, [0, 0, 0])
     np.testing.assert_array_equal(on_point.error_size(-heights), np.abs(heights))
+
+
+@pytest.mark.parametrize(
+    "facets, message",
+    [
+        (2, "a 3-D .sphere. bound takes facets = .n, m."),
+        ((1, 1), "the paper's sphere polyhedron with n=1, m=1 is unbounded"),
+    ],
+)
+def test_polyhedral_facets_are_checked_when_the_fixture_is_made(facets, message):
+    frame = TaskFrame("tip", "tool_tip")
+    with pytest.raises(FixtureError, match=f"fixture 'p': {message}"):
+        StayOnPoint("p", frame, [0, 0, 0], representation="polyhedral", facets=facets)
+    # A 1-D bound is an interval in either representation: its facets are not used.
+    StayAbovePlane("floor", frame, [0, 0, 0], [0, 0, 1], representation="polyhedral", facets=2)
