@@ -89,6 +89,24 @@ def test_one_tick_commands_q_plus_dq_within_the_bound(arm, line, tip_kinematics)
     assert c.GetOutputPort("fixture_errors").Eval(context)[0] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_the_errors_before_the_first_tick_are_measured_at_initialization(arm, tip, tip_kinematics):
+    # The line 2 mm off the tip: a logger's first sample, published before the first tick,
+    # must read 2 mm (not a placeholder's 0 or NaN), and nothing has moved.
+    offset = MoveAlongLine("line", tip, ([*(tip_kinematics.p_WF + [0, 2e-3, 0])], [1, 0, 0]))
+    c = _controller(arm, offset)
+    fresh = c.CreateDefaultContext()
+    assert np.isnan(c.GetOutputPort("fixture_errors").Eval(fresh)[0])  # never initialized
+    context = _fixed(c, Q0, PUSH)
+    simulator = Simulator(c, context)
+    simulator.Initialize()
+    assert c.GetOutputPort("fixture_errors").Eval(context)[0] == pytest.approx(2e-3)
+    assert c.GetOutputPort("status").Eval(context)[2] == 0.0  # no tick has run yet
+    np.testing.assert_array_equal(c.GetOutputPort("joint_position_command").Eval(context), Q0)
+    # The problem's own, without a step: unmeasurable at a non-finite q.
+    assert c.problem.Errors(Q0)[0][0] == pytest.approx(2e-3)
+    assert np.isnan(c.problem.Errors(np.full(7, np.nan))[0][0])
+
+
 def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
     c = _controller(arm, line)
     context = _fixed(c, Q0, PUSH, valid=0.0)

@@ -76,10 +76,10 @@ class VirtualFixtureController(LeafSystem):
             answered; ``bound_active`` is 1 unless the step is the objective's own minimiser
             (a bound or the box binds, or the solver ran; :mod:`vf_drake.program`).
         fixture_errors: Each fixture's signed error (m or rad), size F, in
-            ``problem.fixtures`` order; NaN for fixtures of inactive phases, and before the
-            first tick.
-        goal_errors: The active phase's goal errors (m or rad), size G (padded with 0); NaN
-            before the first tick.
+            ``problem.fixtures`` order, from the last tick (before the first, at the
+            initialization event's state); NaN for fixtures of inactive phases.
+        goal_errors: The active phase's goal errors (m or rad), size G (padded with 0), from
+            the last tick or the initialization.
         status_report: The last :class:`~vf_drake.safety.TickReport` (abstract), with the
             reason and the fixtures involved.
 
@@ -171,7 +171,8 @@ class VirtualFixtureController(LeafSystem):
         # status: STATUS_FIELDS; clock: the hold latch and the time of the last tick (−1: none).
         self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._clock_state = self.DeclareDiscreteState(np.array([0.0, -1.0, math.nan]))
-        # NaN until the first tick: no error has been measured (a problem has ≥ 1 fixture).
+        # Measured at initialization; NaN in a context that has not been initialized (a problem
+        # has ≥ 1 fixture).
         self._errors_state = self.DeclareDiscreteState(np.full(num_fixtures, math.nan))
         self._goals_state = self.DeclareDiscreteState(np.full(max(num_goals, 1), math.nan))
         # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
@@ -220,6 +221,12 @@ class VirtualFixtureController(LeafSystem):
         state.get_mutable_discrete_state(self._reading_state).set_value(
             np.r_[q, context.get_time()]
         )
+        # The errors at the start, measured without a step, so that the first logged sample
+        # (published before the first tick) is the robot's and not a placeholder.
+        errors, goals = self.problem.Errors(q, phase=self._phase(context))
+        state.get_mutable_discrete_state(self._errors_state).set_value(errors)
+        if goals.size:
+            state.get_mutable_discrete_state(self._goals_state).set_value(goals)
 
     def _Tick(self, context, state):
         n = self._n
@@ -227,10 +234,7 @@ class VirtualFixtureController(LeafSystem):
         user = self._user_port.Eval(context)
         valid = _flag(self._valid_port, context, default=True)
         relax = _flag(self._relax_port, context, default=False)
-        phase = 0
-        if self._phase_port.HasValue(context):
-            value = self._phase_port.Eval(context)[0]
-            phase = round(value) if np.isfinite(value) else -1
+        phase = self._phase(context)
         # The tick's own time starts here: evaluating the ports ran the upstream input systems.
         start = time.perf_counter()
         discrete = state.get_mutable_discrete_state()
@@ -302,6 +306,13 @@ class VirtualFixtureController(LeafSystem):
         status[4] = float(report.solver_called)
         status[5] = float(report.bound_active)
         status[2] = (time.perf_counter() - start) * 1e6
+
+    def _phase(self, context) -> int:
+        """The active phase: 0 if the port is unconnected, −1 (a hold) if it is not finite."""
+        if not self._phase_port.HasValue(context):
+            return 0
+        value = self._phase_port.Eval(context)[0]
+        return round(value) if np.isfinite(value) else -1
 
     def _Jump(self, q, now, reading) -> TickReport | None:
         """A STATE_JUMP hold if a joint's reading moved faster than it can since the last one.

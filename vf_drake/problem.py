@@ -261,8 +261,40 @@ class VirtualFixtureProblem:
         # the range check below refuses them as out of range rather than "not finite".
         user_ok = math.isfinite(sum(user)) or all(map(math.isfinite, user))
         V = V_user if user_ok else self._zero6
-        command = self.command_frame.name
         turning = user_ok and any(user[:3])
+        rows = self._rows(phase, kinematics, V, turning, period)
+        errors, goals = self._errors(phase, rows, kinematics)
+
+        report = self._input_check(user, user_ok, input_valid)
+        if report is None:
+            scale = self.safety.relax_scale if relax else 1.0
+            report = self.programs[phase].Solve(rows, q, period, tolerance_scale=scale)
+        return TickResult(report, errors, goals, kinematics)
+
+    def Errors(self, q: np.ndarray, *, phase: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """The errors a tick at q would report, without solving for a step.
+
+        Args:
+            q: Joint positions (rad or m), shape (n,).
+            phase: Index of the active phase.
+
+        Returns:
+            ``(fixture_errors, goal_errors)``, shapes (F,) and (G,) as in :class:`TickResult`;
+            NaN where a fixture is not in ``phase``, and everywhere if q is not finite or the
+            phase does not exist.
+        """
+        q = checked_positions(q, self._n)
+        if not (0 <= phase < len(self.phases) and math.isfinite(float(q.sum()))):
+            return self._no_errors.copy(), np.full_like(self._no_goals, math.nan)
+        self.plant.SetPositions(self._context, q)
+        kinematics = {name: ev.Calc(self._context) for name, ev in self._phase_evaluators[phase]}
+        # A fixture's error is a function of the kinematics alone, whatever the input and period.
+        rows = self._rows(phase, kinematics, self._zero6, False, 1.0)
+        return self._errors(phase, rows, kinematics)
+
+    def _rows(self, phase, kinematics, V, turning: bool, period) -> list:
+        """Each fixture of ``phase``'s :class:`FixtureRows`, for the command frame's twist V."""
+        command = self.command_frame.name
         p_WC = kinematics[command].p_WF
         shifted = {}
         rows = []
@@ -279,6 +311,10 @@ class VirtualFixtureProblem:
             if fixture.uses_geometry:
                 fixture.Prepare(self._tick)
             rows.append(fixture.compute_rows(kin, V_F, period))
+        return rows
+
+    def _errors(self, phase, rows, kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """(fixture errors, goal errors) from ``phase``'s rows."""
         errors = self._no_errors.copy()
         errors[self._phase_columns[phase]] = [r.error for r in rows]
         goals = self._no_goals.copy()
@@ -287,12 +323,7 @@ class VirtualFixtureProblem:
                 goals[i] = measure.error(kinematics[measure.frame.name])
             else:
                 goals[i] = rows[row].error
-
-        report = self._input_check(user, user_ok, input_valid)
-        if report is None:
-            scale = self.safety.relax_scale if relax else 1.0
-            report = self.programs[phase].Solve(rows, q, period, tolerance_scale=scale)
-        return TickResult(report, errors, goals, kinematics)
+        return errors, goals
 
     def _Held(self, status: Status, message: str) -> TickResult:
         report = TickReport(status, (), message, self._zero_step())
