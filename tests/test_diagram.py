@@ -171,3 +171,19 @@ def test_a_planes_metric_is_the_depth_below_it_not_the_height_above(tmp_path, mo
     assert result.metrics["errors"]["fixture.floor"]["max"] == pytest.approx(depth * 1e3)
     # The command stops on the plane; a dynamic robot's servo overshoots it by ~0.03 mm.
     assert depth < (1e-9 if mode == "kinematic" else 5e-5)
+
+
+def test_a_damped_approach_keeps_a_dynamic_robot_above_the_plane(tmp_path):
+    """The same push on the dynamic plant with ``approach_time: 0.01``: the command closes at
+    most a tenth of the gap a tick, so the servo's lag no longer carries the tip past."""
+    path = tmp_path / "plane.yaml"
+    path.write_text(
+        PLANE_SCENARIO.replace("normal: [0, 0, 1]}", "normal: [0, 0, 1], approach_time: 0.01}")
+    )
+    scenario = LoadScenario(path)
+    scenario.plant.mode = "dynamic"
+    result = RunScenario(scenario, progress=False)
+    log = result.logs[0]
+    height = log.fixture_errors[log.status[:, 2] > 0, 0]
+    assert abs(height[-1]) < 1e-5  # still pushed down onto the plane in 0.4 s
+    assert result.metrics["errors"]["fixture.floor"]["max"] < 1e-4  # mm: against 0.028

@@ -340,3 +340,16 @@ def test_polyhedral_facets_are_checked_when_the_fixture_is_made(facets, message)
         StayOnPoint("p", frame, [0, 0, 0], representation="polyhedral", facets=facets)
     # A 1-D bound is an interval in either representation: its facets are not used.
     StayAbovePlane("floor", frame, [0, 0, 0], [0, 0, 1], representation="polyhedral", facets=2)
+
+
+def test_an_approach_time_is_for_interval_bounds_and_not_negative():
+    frame = TaskFrame("tip", "tool_tip")
+    with pytest.raises(FixtureError, match="approach_time applies to interval bounds"):
+        StayOnPoint("p", frame, [0, 0, 0], approach_time=0.01)
+    with pytest.raises(FixtureError, match="fixture 'floor': approach_time must be ≥ 0"):
+        StayAbovePlane("floor", frame, [0, 0, 0], [0, 0, 1], approach_time=-0.01)
+    floor = StayAbovePlane("floor", frame, [0, 0, 0], [0, 0, 1], approach_time=0.01)
+    # h/τ = 0.1 of the gap a step: 1 mm above, the step may go down to 0.9 mm.
+    assert floor.approach_limits(0.0, math.inf, 1e-3, 1e-3) == pytest.approx((0.9e-3, math.inf))
+    assert floor.approach_limits(0.0, math.inf, -1e-3, 1e-3) == (0.0, math.inf)  # outside
+    assert floor.approach_limits(0.0, math.inf, 1e-3, 0.02) == (0.0, math.inf)  # h ≥ τ

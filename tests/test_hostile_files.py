@@ -346,6 +346,13 @@ REFUSED_ON_BUILD = [
         TIP + "task: !FixtureListTask {fixtures: [{type: Teleport, name: p, frame: tip}]}\n",
         "field 'task.fixtures[0]': type must be 'StayOnPoint'",
     ),
+    (
+        "approach_time_on_a_ball",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
+        "approach_time: 0.01}]}\n",
+        "field 'task.fixtures[0]': approach_time applies to StayAbovePlane (an interval bound)",
+    ),
 ]
 
 

@@ -134,6 +134,25 @@ def test_bound_holds_after_every_step_and_the_tool_stops_at_d_min(wall_scene):
     assert smallest_distance(walls, tick, free[-1]) < -1e-3
 
 
+def test_with_an_approach_time_each_step_closes_at_most_h_over_tau_of_the_gap(wall_scene):
+    """The same push with τ = 5 ms: the gap to d_min shrinks by at most h/τ = 20 % a tick
+    (rows to first order, as above), so the shaft slows down and still ends at d_min."""
+    diagram, plant, tick = wall_scene
+    walls = KeepClear("walls", plant, ["tool"], ["wall"], min_distance=1e-4, approach_time=5e-3)
+    V = np.r_[0.0, 0.0, 0.0, 0.02, 0.003, 0.004]
+    qs, statuses = push_into_wall(plant, diagram, [walls], V, 400)
+    assert set(statuses) == {Status.OK}
+    gaps = np.array([smallest_distance(walls, tick, q) for q in [np.zeros(7), *qs]]) - 1e-4
+    assert np.all(gaps[1:] >= 0.8 * gaps[:-1] - 1e-8)
+    assert np.any(gaps[1:] <= 0.8 * gaps[:-1] + 1e-8)  # the damper is what stops the push
+    assert gaps.min() >= -1e-7 and gaps[-1] == pytest.approx(0.0, abs=1e-7)
+    # Without it the first ticks close the whole gap at the user's speed (20 µm a tick).
+    hard = KeepClear("walls", plant, ["tool"], ["wall"], min_distance=1e-4)
+    hard_qs, _ = push_into_wall(plant, diagram, [hard], V, 5)
+    hard_gaps = [smallest_distance(hard, tick, q) - 1e-4 for q in hard_qs]
+    assert hard_gaps[3] < 0.8**4 * gaps[0] - 1e-6
+
+
 def test_a_pair_inside_d_min_is_pushed_out_and_never_gets_closer(wall_scene):
     """Starting 0.31 mm inside the margin (approach recovery): φ never decreases and reaches
     d_min at correction_speed (10 µm a tick here), although the user keeps pushing in."""

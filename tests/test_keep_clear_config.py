@@ -123,6 +123,10 @@ def test_entries_join_every_phase():
             "{name: k, min_distance: -1.0}",
             r"field 'keep_clear\[0\].min_distance': must be a finite",
         ),
+        (
+            "{name: k, approach_time: -0.01}",
+            r"field 'keep_clear\[0\].approach_time': must be a finite number ≥ 0",
+        ),
     ],
 )
 def test_entry_values_are_checked(entry, message):

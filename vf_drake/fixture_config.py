@@ -55,6 +55,8 @@ class FixtureConfig:
         hold_roll: VF2/VF4: bound the roll about the axis too (the paper's literal form).
         components: FollowInput: ``all``, ``translation`` or ``rotation``.
         correction_speed: m/s or rad/s; empty takes the default.
+        approach_time: StayAbovePlane: τ (s) of a damped approach to the plane (0: a hard
+            stop, as the paper's).
     """
 
     type: str = ""
@@ -75,6 +77,7 @@ class FixtureConfig:
     hold_roll: bool = False
     components: str = "all"
     correction_speed: float | None = None
+    approach_time: float = 0.0
 
 
 def BuildFixture(config: FixtureConfig, context, *, field_name: str):
@@ -126,6 +129,8 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
         common["tolerance"] = tolerance
 
     kind = config.type
+    if config.approach_time and kind != "StayAbovePlane":
+        fail(f"approach_time applies to StayAbovePlane (an interval bound), not {kind}")
     try:
         if kind == "StayOnPoint":
             return StayOnPoint(config.name, frame, point(k0.p_WF), **common)
@@ -160,6 +165,7 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
                 point(k0.p_WF),
                 n,
                 on_plane_tolerance=config.on_plane_tolerance,
+                approach_time=config.approach_time,
                 **common,
             )
         return FollowInput(config.name, frame, components=config.components, weight=config.weight)

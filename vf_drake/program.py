@@ -48,7 +48,7 @@ from scipy.linalg.lapack import dposv
 
 from vf_drake.active_set import EqualityStep, SphereStep
 from vf_drake.errors import FixtureError, SolverError, format_choices
-from vf_drake.fixtures.base import Fixture, FixtureRows
+from vf_drake.fixtures.base import Fixture, FixtureRows, kept_gap
 from vf_drake.fixtures.joint_limits import JointLimits
 from vf_drake.geometry import norm3
 from vf_drake.polyhedra import facets_for
@@ -324,7 +324,8 @@ class FixtureProgram:
         Q = 2.0 * (M.T @ M) + self._regularization
         minus_b = (t @ M) * (2.0 * inv_unit)
         radii = [
-            self._bound_radius(slot, r, tolerance_scale) for slot, r in zip(self._slots, rows)
+            self._bound_radius(slot, r, tolerance_scale, period)
+            for slot, r in zip(self._slots, rows)
         ]
         lo, hi = self.joint_limits.step_bounds(q, period)
         self._lo, self._hi = lo, hi
@@ -539,13 +540,15 @@ class FixtureProgram:
             return False
         return self._min_regularization > MIN_CONDITIONING * float(Q.diagonal().max())
 
-    def _bound_radius(self, slot, r, scale):
+    def _bound_radius(self, slot, r, scale, period):
         """One slot's bound this tick, in SI, and the violation the check accepts.
 
         Returns ``(bound, tolerance)``: ``bound`` is ``(lo, hi)`` for an interval, the radius
         for a norm bound, None for a fixture without one. Outside its tolerance an
         ``"approach"`` fixture's bound is its current error; there the check accepts only 1 %
         of ``bound_tolerance``, so solver slack cannot ratchet the error up tick after tick.
+        Inside its interval, a fixture with ``approach_time`` τ > h keeps 1 − h/τ of each
+        row's gap: lo + (1 − h/τ)(d − lo) ≤ e ≤ hi − (1 − h/τ)(hi − d).
         """
         tol = self.safety.bound_tolerance
         kind = slot.kind
@@ -566,16 +569,26 @@ class FixtureProgram:
                 d0 = float(d[0])
                 if approach and not lo <= d0 <= hi:
                     return (min(lo, d0), max(hi, d0)), RATCHET_FRACTION * tol
-                return (lo, hi), tol
+                return fixture.approach_limits(lo, hi, d0, period), tol
             if slot.interval != (lo, hi):  # the fixture's interval changed: new rows
                 slot.interval = (lo, hi)
                 slot.lo_rows, slot.hi_rows = np.full(slot.dim, lo), np.full(slot.dim, hi)
                 slot.lo_rows.flags.writeable = slot.hi_rows.flags.writeable = False
-            if approach and (float(d.min()) < lo or float(d.max()) > hi):
+            outside = float(d.min()) < lo or float(d.max()) > hi
+            if approach and outside:
                 return (
                     (np.minimum(slot.lo_rows, d), np.maximum(slot.hi_rows, d)),
                     RATCHET_FRACTION * tol,
                 )
+            keep = kept_gap(fixture.approach_time, period)
+            if keep:  # a damped approach, row by row; a row outside keeps its own limit
+                inside = (d >= lo) & (d <= hi)
+                lo_rows, hi_rows = slot.lo_rows, slot.hi_rows
+                if math.isfinite(lo):
+                    lo_rows = np.where(inside, lo + keep * (d - lo), lo_rows)
+                if math.isfinite(hi):
+                    hi_rows = np.where(inside, hi - keep * (hi - d), hi_rows)
+                return (lo_rows, hi_rows), tol
             return (slot.lo_rows, slot.hi_rows), tol
         radius = fixture.tolerance * scale
         if kind == "cone":

@@ -42,6 +42,8 @@ class KeepClearConfig:
         weight: The objective weight of pushing a pair inside d_min back out (1e3: more than
             any user input, which is weighted 1).
         correction_speed: How fast a pair inside d_min is pushed out (m/s); empty = default.
+        approach_time: τ (s): 0 lets a step take a pair right to d_min; τ > 0 slows the
+            approach within v·τ of it, so that a real servo's lag does not carry it inside.
         broadphase: ``bounds`` or ``scene_graph`` (see :mod:`vf_drake.clearance.query`).
         narrowphase: ``exact`` or ``scene_graph``.
     """
@@ -55,6 +57,7 @@ class KeepClearConfig:
     recovery: str = "approach"
     weight: float = 1e3
     correction_speed: float | None = None
+    approach_time: float = 0.0
     broadphase: str = "bounds"
     narrowphase: str = "exact"
 
@@ -87,6 +90,7 @@ class KeepClearConfig:
         positive(fail, f"{prefix}weight", self.weight)
         if self.correction_speed is not None:
             positive(fail, f"{prefix}correction_speed", self.correction_speed, upper=1.0)
+        non_negative(fail, f"{prefix}approach_time", self.approach_time, upper=1.0)
 
 
 def BuildKeepClear(config: KeepClearConfig, plant, scene, *, field_name: str) -> KeepClear:
@@ -128,6 +132,7 @@ def BuildKeepClear(config: KeepClearConfig, plant, scene, *, field_name: str) ->
             recovery=config.recovery,
             weight=config.weight,
             correction_speed=config.correction_speed,
+            approach_time=config.approach_time,
             broadphase=config.broadphase,
             narrowphase=config.narrowphase,
         )

@@ -77,6 +77,8 @@ class SinusPathTask:
         min_distance: d_min between shaft and walls (m).
         influence_distance: Pairs farther apart are ignored (m).
         max_pairs: Rows of the walls' bound (the closest pairs).
+        approach_time: τ of the walls' damped approach (s); 0 lets a step take the shaft
+            right to d_min (see :class:`~vf_drake.fixtures.keep_clear.KeepClear`).
         keep_clear: Enforce the walls (false: the comparison run without the fixture).
         metric_distance: The largest clearance the metrics look for (m); beyond it the
             clearance reads as this value.
@@ -99,6 +101,7 @@ class SinusPathTask:
     min_distance: float = 5e-4
     influence_distance: float = 1.5e-3
     max_pairs: int = 8
+    approach_time: float = 0.0
     keep_clear: bool = True
     metric_distance: float = 0.01
 
@@ -122,6 +125,7 @@ class SinusPathTask:
             fail("task.max_pairs", f"must be an integer; got {self.max_pairs!r}")
         if not 1 <= self.max_pairs <= 64:
             fail("task.max_pairs", f"must be from 1 to 64; got {self.max_pairs!r}")
+        non_negative(fail, "task.approach_time", self.approach_time, upper=1.0)
         positive(fail, "task.metric_distance", self.metric_distance, upper=0.1)
 
 
@@ -157,6 +161,7 @@ class SinusPath(Task):
                 influence_distance=config.influence_distance,
                 max_pairs=config.max_pairs,
                 frame=self.tip,
+                approach_time=config.approach_time,
             )
         except FixtureError as e:
             raise ScenarioError(f"field 'task': {e}") from None
