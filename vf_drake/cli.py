@@ -41,6 +41,7 @@ def _parser():
     simulate = sub.add_parser("simulate", help="simulate a scenario and report its metrics")
     simulate.add_argument("scenario", help="a scenario YAML file, or the name of a shipped one")
     simulate.add_argument("--duration", type=float, help="simulated seconds per trial")
+    _AddSetArgument(simulate)
     simulate.add_argument("--trials", type=int, help="number of trials (seeds seed, seed+1, ...)")
     simulate.add_argument("--seed", type=int, help="random seed of the first trial")
     simulate.add_argument(
@@ -85,6 +86,7 @@ def _parser():
     )
     driver.add_argument("--lcm-url", help="the LCM URL (default: the scenario's plant.lcm_url)")
     driver.add_argument("--duration", type=float, help="seconds to run (default: until Ctrl-C)")
+    _AddSetArgument(driver)
     driver.set_defaults(run=_robot_driver)
 
     listing = sub.add_parser("list", help="list the shipped scenarios")
@@ -95,6 +97,30 @@ def _parser():
     bench.add_argument("--quick", action="store_true", help="few repetitions (for tests)")
     bench.set_defaults(run=_bench)
     return parser
+
+
+def _AddSetArgument(parser) -> None:
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="change a scenario field, its dotted name and a YAML value "
+        "(task.approach_time=0.02, plant.pd.revolute_kp=1e4); repeatable",
+    )
+
+
+def _Loaded(path, settings, **overrides):
+    """The scenario file with the command line's overrides and ``--set`` settings, checked."""
+    from vf_drake.scenario import CheckScenario, LoadScenario
+    from vf_drake.scenario_settings import ApplySetting
+
+    scenario = LoadScenario(path, **overrides)
+    if settings:
+        for setting in settings:
+            scenario = ApplySetting(scenario, setting)
+        CheckScenario(scenario, origin=str(path))
+    return scenario
 
 
 def _positive_int(text: str) -> int:
@@ -120,13 +146,13 @@ def ScenarioPath(name: str) -> Path:
 
 def _simulate(args) -> int:
     from vf_drake.metrics import FormatMetrics
-    from vf_drake.scenario import LoadScenario
     from vf_drake.simulation import Kinematics, RunScenario
 
     path = ScenarioPath(args.scenario)
     _CheckOutputs(args)
-    scenario = LoadScenario(
+    scenario = _Loaded(
         path,
+        args.set,
         duration=args.duration,
         control_period=args.control_period,
         trials=args.trials,
@@ -217,9 +243,8 @@ def _SetLcmUrl(scenario, url) -> None:
 
 def _robot_driver(args) -> int:
     from vf_drake.robot_driver import RunRobotDriver
-    from vf_drake.scenario import LoadScenario
 
-    scenario = LoadScenario(ScenarioPath(args.scenario))
+    scenario = _Loaded(ScenarioPath(args.scenario), args.set)
     _SetLcmUrl(scenario, args.lcm_url)
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration must be > 0 s; got {args.duration:g}")

@@ -1,0 +1,84 @@
+"""``--set FIELD=VALUE``: one scenario field changed from the command line, typed as in a file."""
+
+import numpy as np
+import pytest
+
+from vf_drake.cli import DIAGRAMS_DIR, main
+from vf_drake.errors import ScenarioError
+from vf_drake.logs import LoadLogs
+from vf_drake.scenario import CheckScenario, LoadScenario
+from vf_drake.scenario_settings import ApplySetting
+
+SINUS = DIAGRAMS_DIR / "sinus_path.yaml"
+
+
+def test_a_setting_changes_one_field_and_keeps_the_rest():
+    scenario = LoadScenario(SINUS)
+    changed = ApplySetting(scenario, "task.approach_time=0.02")
+    CheckScenario(changed)
+    assert type(changed.task).__name__ == "SinusPathTask"  # the task keeps its !Tag type
+    assert changed.task.approach_time == 0.02
+    assert changed.task.min_distance == scenario.task.min_distance
+    assert scenario.task.approach_time == 0.01  # the original is untouched
+    assert changed.source_path == scenario.source_path  # relative models still resolve
+
+
+@pytest.mark.parametrize(
+    "setting, read, expected",
+    [
+        ("plant.pd.revolute_kp=1e4", lambda s: s.plant.pd.revolute_kp, 1e4),
+        ("duration=2", lambda s: s.duration, 2.0),
+        ("plant.mode=kinematic", lambda s: s.plant.mode, "kinematic"),
+        (
+            "task.shaft_bodies=[tool, tool_handle]",
+            lambda s: s.task.shaft_bodies,
+            ["tool", "tool_handle"],
+        ),
+        (
+            "phantoms.sinus.pose={translation: [0, 0, 0.3]}",
+            lambda s: s.phantoms["sinus"].pose.translation.tolist(),
+            [0, 0, 0.3],
+        ),
+        (
+            "phantoms.sinus.pose={translation: [0, 0, 0.3]}",
+            lambda s: s.phantoms["sinus"].model,
+            "package://vf_drake/phantoms/sinus_passage.sdf",
+        ),
+    ],
+)
+def test_values_are_yaml_typed_as_in_a_file(setting, read, expected):
+    assert read(ApplySetting(LoadScenario(SINUS), setting)) == expected
+
+
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ("duration", "write FIELD=VALUE"),
+        ("=3", "write FIELD=VALUE"),
+        ("task.fixtures.0.tolerance=1", "write FIELD=VALUE"),  # a list is set whole
+        ("duration=abc", "field 'duration': expected a number; got 'abc'"),
+        ("task.aproach_time=1", "field 'task.aproach_time': unknown field of SinusPathTask"),
+        ("bogus=1", "field 'bogus': unknown field of Scenario; valid choices: 'name',"),
+        ("plant.mode=", "field 'plant.mode': expected a string; got None"),
+    ],
+)
+def test_a_bad_setting_is_a_one_line_error_naming_it(setting, message):
+    with pytest.raises(ScenarioError) as e:
+        ApplySetting(LoadScenario(SINUS), setting)
+    text = str(e.value)
+    assert text.startswith(f"--set {setting!r}: ") and message in text and "\n" not in text
+
+
+def test_the_cli_applies_settings_and_checks_their_ranges(tmp_path, capsys):
+    log = tmp_path / "log.npz"
+    argv = ["simulate", "virtual_rcm", "--quiet", "--log", str(log)]
+    assert main([*argv, "--set", "duration=0.05", "--set", "plant.mode=kinematic"]) == 0
+    (trial,) = LoadLogs(log)
+    assert trial.meta["plant_mode"] == "kinematic"
+    assert trial.t[-1] == pytest.approx(0.05)
+    assert np.all(np.isfinite(trial.q))
+    # Ranges are checked after the settings, as a file's are.
+    assert main([*argv, "--set", "task.cone_angle_deg=-5"]) == 2
+    assert "field 'task.cone_angle_deg': must be a finite number > 0" in capsys.readouterr().err
+    assert main(["robot-driver", "virtual_rcm", "--set", "plant.time_step=0"]) == 2
+    assert "field 'plant.time_step': must be a finite number > 0" in capsys.readouterr().err

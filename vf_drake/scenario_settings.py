@@ -1,0 +1,82 @@
+"""``--set FIELD=VALUE``: one field of a loaded scenario changed from the command line.
+
+A parameter sweep should not need a copy of the scenario file per value::
+
+    vf-drake simulate sinus_path --set task.approach_time=0.02 --set plant.pd.revolute_kp=1e4
+
+``FIELD`` is the field's dotted name as the file spells it; ``VALUE`` is YAML (``0.02``,
+``[0, 0, 1]``, ``true``, ``{translation: [0, 0, 0.3]}``). The setting is loaded by Drake's typed
+YAML loader onto the scenario as it stands, so a value is typed and named exactly as in a file,
+the task keeps its ``!Tag`` type, and a mapping field keeps the entries it does not name; a
+list is set whole.
+"""
+
+import dataclasses
+import re
+import types
+import typing
+
+from vf_drake.errors import ScenarioError
+
+#: A dotted field name: identifiers (or a map's keys) separated by dots.
+_FIELD = re.compile(r"^[A-Za-z_][\w-]*(\.[A-Za-z_][\w-]*)*$")
+
+
+def ApplySetting(scenario, setting: str):
+    """The scenario with one ``FIELD=VALUE`` setting applied, as a new object.
+
+    The result is not range-checked: call :func:`~vf_drake.scenario.CheckScenario` after the
+    last setting.
+
+    Raises:
+        ScenarioError: The setting is malformed, names no field, or its value does not fit the
+            field; the message quotes the setting and names the field.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    from vf_drake.scenario import Scenario
+    from vf_drake.yaml_errors import explain_yaml_error
+
+    name, equals, value = setting.partition("=")
+    name = name.strip()
+    if not equals or not _FIELD.match(name):
+        raise ScenarioError(
+            f"--set {setting!r}: write FIELD=VALUE with FIELD a dotted field name "
+            "(e.g. duration=2 or task.approach_time=0.01)"
+        )
+    text = _Nested(scenario, name.split("."), value.strip() or "null")
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+    except Exception as e:  # the typed loader raises RuntimeError, ValueError, YAMLError, ...
+        why = explain_yaml_error(e, text, Scenario)
+        raise ScenarioError(f"--set {setting!r}: {why}") from None
+
+
+def _Nested(scenario, parts: list[str], value: str) -> str:
+    """``{a: {b: VALUE}}`` for the field ``a.b``, with the ``!Tag`` of every variant on the way
+    (the task's type) so that the loader merges into the value there instead of replacing it."""
+    tags = []
+    node = scenario
+    for part in parts[:-1]:
+        tag = ""
+        if dataclasses.is_dataclass(node):
+            if _IsVariant(type(node), part):
+                tag = f"!{type(getattr(node, part)).__name__} "
+            node = getattr(node, part, None)
+        elif isinstance(node, dict):
+            node = node.get(part)
+        else:
+            node = None  # past a leaf: the loader names the field that has no such entry
+        tags.append(tag)
+    text = value
+    for part, tag in zip(reversed(parts), reversed([*tags, ""])):
+        text = f"{{{part}: {tag}{text}}}"
+    return text
+
+
+def _IsVariant(cls, name: str) -> bool:
+    """Whether the dataclass field ``name`` of ``cls`` is a union of several dataclass types."""
+    hint = typing.get_type_hints(cls).get(name)
+    if typing.get_origin(hint) not in (typing.Union, types.UnionType):
+        return False
+    return sum(dataclasses.is_dataclass(a) for a in typing.get_args(hint)) > 1
