@@ -16,6 +16,7 @@ from vf_drake import (
     VirtualFixtureProblem,
 )
 from vf_drake.fixtures import FixtureRows
+from vf_drake.fixtures.base import Fixture
 from vf_drake.program import SOLVERS
 
 from mixed_arm import Q0
@@ -159,3 +160,33 @@ def test_solver_table_lists_cone_support():
     assert SOLVERS["clarabel"][1] is True
     assert SOLVERS["osqp"][1] is False
     assert math.isfinite(len(SOLVERS))
+
+
+class _TwoFloors(Fixture):  # two one-sided rows, e ≥ 0
+    bound_dimension = 2
+    bound_kind = "interval"
+    checks_rank = False
+
+    def interval(self):
+        return (0.0, math.inf)
+
+    def compute_rows(self, kinematics, V_desired, period):
+        raise NotImplementedError  # the test passes the rows
+
+
+@pytest.mark.parametrize("approach_time", [0.0, 10 * H])
+def test_a_damped_approach_acts_row_by_row_beside_a_row_that_recovers(tip, approach_time):
+    """Row 0 is 0.1 mm outside (it may not get further out), row 1 is 1 mm inside and pushed
+    toward its limit at 2 mm a tick: hard, it goes to the limit; damped (τ = 10 h), it closes a
+    tenth of its gap — although the other row is recovering."""
+    floors = _TwoFloors("floors", tip, tolerance=0.0, approach_time=approach_time)
+    limits = JointLimits([-1.0, -1.0], [1.0, 1.0], [10.0, 10.0])
+    program = FixtureProgram([floors], limits)
+    rows = FixtureRows(
+        np.eye(2), np.array([-2e-3, -2e-3]), np.eye(2), np.array([-1e-4, 1e-3]), 0.0
+    )
+    report = program.Solve([rows], np.zeros(2), H)
+    assert report.status == Status.OK, report.message
+    assert report.dq[0] == pytest.approx(0.0, abs=1e-9)  # row 0: no further out
+    expected = -1e-4 if approach_time else -1e-3  # row 1: 1 − h/τ of its gap kept, or none
+    assert report.dq[1] == pytest.approx(expected, abs=1e-9)

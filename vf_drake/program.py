@@ -574,22 +574,18 @@ class FixtureProgram:
                 slot.interval = (lo, hi)
                 slot.lo_rows, slot.hi_rows = np.full(slot.dim, lo), np.full(slot.dim, hi)
                 slot.lo_rows.flags.writeable = slot.hi_rows.flags.writeable = False
-            outside = float(d.min()) < lo or float(d.max()) > hi
-            if approach and outside:
-                return (
-                    (np.minimum(slot.lo_rows, d), np.maximum(slot.hi_rows, d)),
-                    RATCHET_FRACTION * tol,
-                )
+            lo_rows, hi_rows = slot.lo_rows, slot.hi_rows
+            recovering = approach and (float(d.min()) < lo or float(d.max()) > hi)
+            if recovering:  # a row outside may not get further out
+                lo_rows, hi_rows = np.minimum(lo_rows, d), np.maximum(hi_rows, d)
             keep = kept_gap(fixture.approach_time, period)
-            if keep:  # a damped approach, row by row; a row outside keeps its own limit
+            if keep:  # a damped approach for the rows inside, row by row
                 inside = (d >= lo) & (d <= hi)
-                lo_rows, hi_rows = slot.lo_rows, slot.hi_rows
                 if math.isfinite(lo):
                     lo_rows = np.where(inside, lo + keep * (d - lo), lo_rows)
                 if math.isfinite(hi):
                     hi_rows = np.where(inside, hi - keep * (hi - d), hi_rows)
-                return (lo_rows, hi_rows), tol
-            return (slot.lo_rows, slot.hi_rows), tol
+            return (lo_rows, hi_rows), (RATCHET_FRACTION * tol if recovering else tol)
         radius = fixture.tolerance * scale
         if kind == "cone":
             current = math.sqrt(float(d @ d))
