@@ -11,12 +11,15 @@ and ``vf-drake simulate`` must print that line alone and exit with status 2.
 import subprocess
 import sys
 import textwrap
+import zipfile
 
+import numpy as np
 import pytest
 
 from vf_drake.cli import main
 from vf_drake.diagram import BuildSimulation
 from vf_drake.errors import ModelError, ScenarioError, VfDrakeError
+from vf_drake.logs import LoadLogs
 from vf_drake.scenario import MAX_SCENARIO_BYTES, LoadScenario
 
 TIP = "task_frames: [{name: tip, frame: tool_tip}]\n"
@@ -430,3 +433,44 @@ def test_a_real_process_prints_no_traceback(tmp_path, text):
     assert "Traceback" not in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1, run.stderr
     assert run.stderr.startswith(f"vf-drake: error: {path}: ")
+
+
+@pytest.fixture(scope="module")
+def a_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("log") / "run.npz"
+    assert (
+        main(["simulate", "virtual_rcm", "--duration", "0.02", "--quiet", "--log", str(path)]) == 0
+    )
+    return path
+
+
+def _damaged_logs(a_log, folder):
+    """Files that are not whole vf_drake logs, by what is wrong with them."""
+    truncated = folder / "truncated.npz"
+    truncated.write_bytes(a_log.read_bytes()[:3000])
+    text = folder / "text.npz"
+    text.write_text("not a log\n")
+    foreign = folder / "foreign.npz"
+    np.savez(foreign, a=np.zeros(3))
+    member_lost = folder / "member_lost.npz"
+    with zipfile.ZipFile(a_log) as source, zipfile.ZipFile(member_lost, "w") as copy:
+        for name in source.namelist():
+            if not name.startswith("trial0.q."):
+                copy.writestr(name, source.read(name))
+    return {
+        "truncated": (truncated, "not a readable vf_drake log (BadZipFile"),
+        "text": (text, "not a readable vf_drake log (ValueError"),
+        "foreign": (foreign, "not a vf_drake log (it holds no trials)"),
+        "member_lost": (member_lost, "not a readable vf_drake log (KeyError: 'trial0.q"),
+        "missing": (folder / "none.npz", "no such log file"),
+    }
+
+
+@pytest.mark.parametrize("case", ["truncated", "text", "foreign", "member_lost", "missing"])
+def test_a_damaged_or_foreign_log_is_a_one_line_error(a_log, tmp_path, case):
+    path, message = _damaged_logs(a_log, tmp_path)[case]
+    with pytest.raises(VfDrakeError) as e:
+        LoadLogs(path)
+    assert str(e.value).startswith(f"{path}: ") and message in str(e.value)
+    assert "\n" not in str(e.value)
+    assert len(LoadLogs(a_log)) == 1  # the whole log still reads

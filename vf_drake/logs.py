@@ -9,6 +9,8 @@ half-written file; the runner calls it on the way out of an interrupted or faile
 import json
 import os
 import tempfile
+import zipfile
+import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -96,16 +98,28 @@ def SaveLogs(path, logs: list[TrialLog]) -> None:
 
 
 def LoadLogs(path) -> list[TrialLog]:
-    """Reads the trials written by :func:`SaveLogs`."""
-    try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise VfDrakeError(f"{path}: not a vf_drake log ({e})") from None
+    """Reads the trials written by :func:`SaveLogs`.
+
+    Raises:
+        VfDrakeError: The file is missing, unreadable, damaged (e.g. truncated) or not a
+            vf_drake log; the message names it.
+    """
+    if not Path(path).is_file():
+        raise VfDrakeError(f"{path}: no such log file")
     logs = []
-    i = 0
-    while f"trial{i}.t" in data.files:
-        values = {name: data[f"trial{i}.{name}"] for name in ARRAYS}
-        meta = json.loads(str(data[f"trial{i}.meta"]))
-        logs.append(TrialLog(**values, meta=meta))
-        i += 1
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            i = 0
+            while f"trial{i}.t" in data.files:
+                values = {name: data[f"trial{i}.{name}"] for name in ARRAYS}
+                meta = json.loads(str(data[f"trial{i}.meta"]))
+                logs.append(TrialLog(**values, meta=meta))
+                i += 1
+    # What a damaged or foreign file raises: not a zip (BadZipFile), a member missing (KeyError),
+    # damaged data (ValueError, zlib.error, EOFError), bad metadata (JSONDecodeError: ValueError).
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        why = f"{type(e).__name__}: {e}"
+        raise VfDrakeError(f"{path}: not a readable vf_drake log ({why})") from None
+    if not logs:
+        raise VfDrakeError(f"{path}: not a vf_drake log (it holds no trials)")
     return logs
