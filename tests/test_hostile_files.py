@@ -3,9 +3,9 @@
 Beyond the table of tests/test_scenario.py: wrong types and unknown keys at every level,
 absurd numbers, deep nesting, a huge file, binary junk, non-UTF-8 text, alias bombs
 ("billion laughs"), ``!!python/...`` tags, ``package://`` URLs that escape, missing or broken
-model files and models without the named frames. Each must raise a
-:class:`~vf_drake.errors.VfDrakeError` whose message is one line naming the file and the field,
-and ``vf-drake simulate`` must print that line alone and exit with status 2.
+model files and models without the named frames, and damaged or foreign log files. Each must
+raise a :class:`~vf_drake.errors.VfDrakeError` whose message is one line naming the file (and
+the field), and ``vf-drake simulate`` must print that line alone and exit with status 2.
 """
 
 import subprocess
