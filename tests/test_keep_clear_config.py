@@ -62,7 +62,10 @@ def test_keep_clear_entry_stops_the_tool_at_d_min(mode):
     slack = 1e-7 if mode == "kinematic" else 2e-5
     assert distance.min() >= 0.002 - slack
     assert distance[-1] == pytest.approx(0.002, abs=slack)
+    # Its metric is in mm as the task's own fixtures' are (found on the controller, not the task).
+    assert result.metrics["errors"]["fixture.plate_clear"]["unit"] == "mm"
     assert result.metrics["errors"]["fixture.plate_clear"]["max"] <= slack * 1e3
+    assert log.meta["fixture_units"] == ["mm", "mm"]  # push, plate_clear: for plots of the log
 
 
 def test_without_the_entry_the_tool_goes_through_the_plate():

@@ -26,9 +26,15 @@ from vf_drake.tasks.base import Series
 from vf_drake.tremor import TremorAttenuation
 
 
-def ComputeMetrics(scenario, logs, task, kinematics) -> dict:
-    """Returns the metrics dict of the trials ``logs`` of ``scenario`` (see the module doc)."""
-    fixtures = {f.name: f for p in task.phases() for f in p.fixtures}
+def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
+    """Returns the metrics dict of the trials ``logs`` of ``scenario`` (see the module doc).
+
+    ``fixtures`` are the controller's (the task's and the scenario's ``keep_clear:`` ones); by
+    default the task's own.
+    """
+    if fixtures is None:
+        fixtures = [f for p in task.phases() for f in p.fixtures]
+    fixtures = {f.name: f for f in fixtures}
     per_trial: list[dict] = []
     for log in logs:
         series = {}

@@ -16,20 +16,20 @@ def save(fig, path) -> None:
     plt.close(fig)
 
 
-def plot_fixture_errors(logs, fixtures, path) -> None:
-    """Each fixture's signed error against time, one panel per fixture, every trial overlaid.
+#: A fixture error's scale from SI to the unit its log names (``meta["fixture_units"]``).
+_UNIT_SCALES = {"mm": 1e3, "deg": math.degrees(1.0)}
 
-    Args:
-        logs: The trials' :class:`~vf_drake.logs.TrialLog`.
-        fixtures: The task's fixtures by name (their units; a name not there is shown in SI).
-        path: The image file to write.
-    """
+
+def plot_fixture_errors(logs, path) -> None:
+    """Each fixture's signed error against time, one panel per fixture, every trial overlaid,
+    in the unit the log names for it (SI for a log that names none)."""
     names = logs[0].meta.get("fixtures", [])
+    units = logs[0].meta.get("fixture_units", [])
     fig, axes = plt.subplots(max(len(names), 1), 1, figsize=(7, 1.8 * max(len(names), 1) + 0.6))
     axes = np.atleast_1d(axes)
     for i, (ax, name) in enumerate(zip(axes, names)):
-        fixture = fixtures.get(name)
-        scale, unit = fixture.error_unit if fixture is not None else (1.0, "m or rad")
+        unit = units[i] if i < len(units) else "m or rad"
+        scale = _UNIT_SCALES.get(unit, 1.0)
         for log in logs:
             ax.plot(log.t, log.fixture_errors[:, i] * scale, lw=0.8)
         ax.axhline(0.0, color="0.6", lw=0.6)

@@ -137,7 +137,8 @@ def RunScenario(
         if log_path and logs:
             SaveLogs(log_path, logs)
     kinematics = Kinematics(simulations[0].model.plant)
-    metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics)
+    problem = simulations[0].controller.problem  # its fixtures: the task's and keep_clear's
+    metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics, problem.fixtures)
     return RunResult(logs, metrics, simulations, wall)
 
 
@@ -259,6 +260,8 @@ def _ExtractLog(sim, context, scenario, seed) -> TrialLog:
         "control_period": scenario.control_period,
         "plant_mode": scenario.plant.mode,
         "fixtures": sim.controller.fixture_names(),
+        # Each fixture error's display unit ("mm" from m, "deg" from rad), for plots of the log.
+        "fixture_units": [f.error_unit[1] for f in sim.controller.problem.fixtures],
         "joints": joint_names(sim.model.plant),
         "phases": [p.name for p in sim.task.phases()],
     }

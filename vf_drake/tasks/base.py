@@ -166,4 +166,4 @@ class Task(ABC):
         """Writes the task's figure (like the paper's) for the given trials; optional."""
         from vf_drake.plotting import plot_fixture_errors
 
-        plot_fixture_errors(logs, {f.name: f for p in self.phases() for f in p.fixtures}, path)
+        plot_fixture_errors(logs, path)
