@@ -457,7 +457,10 @@ def _damaged_logs(a_log, folder):
         for name in source.namelist():
             if not name.startswith("trial0.q."):
                 copy.writestr(name, source.read(name))
+    lone_array = folder / "lone_array.npy"
+    np.save(lone_array, np.zeros(3))
     return {
+        "lone_array": (lone_array, "not a vf_drake log (one array, not an .npz archive)"),
         "truncated": (truncated, "not a readable vf_drake log (BadZipFile"),
         "text": (text, "not a readable vf_drake log (ValueError"),
         "foreign": (foreign, "not a vf_drake log (it holds no trials)"),
@@ -466,7 +469,9 @@ def _damaged_logs(a_log, folder):
     }
 
 
-@pytest.mark.parametrize("case", ["truncated", "text", "foreign", "member_lost", "missing"])
+@pytest.mark.parametrize(
+    "case", ["lone_array", "truncated", "text", "foreign", "member_lost", "missing"]
+)
 def test_a_damaged_or_foreign_log_is_a_one_line_error(a_log, tmp_path, case):
     path, message = _damaged_logs(a_log, tmp_path)[case]
     with pytest.raises(VfDrakeError) as e:

@@ -108,7 +108,10 @@ def LoadLogs(path) -> list[TrialLog]:
         raise VfDrakeError(f"{path}: no such log file")
     logs = []
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a lone array (.npy)
+            raise VfDrakeError(f"{path}: not a vf_drake log (one array, not an .npz archive)")
+        with data:
             i = 0
             while f"trial{i}.t" in data.files:
                 values = {name: data[f"trial{i}.{name}"] for name in ARRAYS}
