@@ -56,3 +56,16 @@ def test_trials_and_seed_overrides_are_checked_as_a_scenarios_are(overrides, mes
     with pytest.raises(ScenarioError) as e:
         RunScenario(_scenario(), progress=False, **overrides)
     assert str(e.value) == message
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"realtime_rate": -1.0}, "realtime_rate must be finite and ≥ 0"),
+        ({"realtime_rate": float("nan")}, "realtime_rate must be finite and ≥ 0"),
+        ({"record": "replay.html"}, "record needs a meshcat"),  # nothing would be recorded
+    ],
+)
+def test_pacing_and_recording_arguments_are_checked(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        RunScenario(_scenario(), progress=False, **overrides)

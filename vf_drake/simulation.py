@@ -5,6 +5,7 @@ simulated so far before the interruption propagates. Trials can run in parallel,
 each (``jobs``): trial k's seed is seed + k either way, so the logs are the same.
 """
 
+import math
 import multiprocessing
 import sys
 import time
@@ -96,13 +97,20 @@ def RunScenario(
     Raises:
         ScenarioError: ``trials`` or ``seed`` out of range (as a scenario's, see
             :func:`~vf_drake.scenario.check_trials`).
-        ValueError: ``jobs`` is not an integer ≥ 1.
+        ValueError: ``jobs`` is not an integer ≥ 1, ``realtime_rate`` is not finite and ≥ 0,
+            or ``record`` is asked without ``meshcat`` (nothing would be recorded).
     """
     trials = scenario.trials if trials is None else trials
     seed = scenario.seed if seed is None else seed
     check_trials(_argument_error, trials, seed)
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise ValueError(f"jobs must be an integer ≥ 1; got {jobs!r}")
+    if not (math.isfinite(realtime_rate) and realtime_rate >= 0.0):
+        raise ValueError(
+            f"realtime_rate must be finite and ≥ 0 (0: as fast as possible); got {realtime_rate}"
+        )
+    if record and meshcat is None:
+        raise ValueError("record needs a meshcat to record from (e.g. StartMeshcat())")
     if scenario.plant.mode == "lcm":
         realtime_rate = 1.0  # a real robot runs at real time, one trial after another
     parallel = jobs > 1 and trials > 1 and meshcat is None and not record and not realtime_rate
