@@ -149,7 +149,6 @@ def _simulate(args) -> int:
     from vf_drake.simulation import Kinematics, RunScenario
 
     path = ScenarioPath(args.scenario)
-    _CheckOutputs(args)
     scenario = _Loaded(
         path,
         args.set,
@@ -158,6 +157,7 @@ def _simulate(args) -> int:
         trials=args.trials,
         seed=args.seed,
     )
+    _CheckOutputs(args)  # once the scenario loads: a bad file makes no output folder
     if args.plant:
         scenario.plant.mode = args.plant
     _SetLcmUrl(scenario, args.lcm_url)

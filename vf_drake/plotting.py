@@ -8,16 +8,14 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt
 import numpy as np
 
+from vf_drake.fixtures.base import ERROR_UNITS
+
 
 def save(fig, path) -> None:
     """Writes ``fig`` to ``path`` (PNG, PDF or SVG by extension) and closes it."""
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-#: A fixture error's scale from SI to the unit its log names (``meta["fixture_units"]``).
-_UNIT_SCALES = {"mm": 1e3, "deg": math.degrees(1.0)}
 
 
 def plot_fixture_errors(logs, path) -> None:
@@ -29,7 +27,7 @@ def plot_fixture_errors(logs, path) -> None:
     axes = np.atleast_1d(axes)
     for i, (ax, name) in enumerate(zip(axes, names)):
         unit = units[i] if i < len(units) else "m or rad"
-        scale = _UNIT_SCALES.get(unit, 1.0)
+        scale = ERROR_UNITS.get(unit, 1.0)  # the log's meta["fixture_units"], from SI
         for log in logs:
             ax.plot(log.t, log.fixture_errors[:, i] * scale, lw=0.8)
         ax.axhline(0.0, color="0.6", lw=0.6)
