@@ -136,12 +136,21 @@ def test_peers_ratio_and_violation(bench):
     assert ours["holds"] == 0
     assert 0.0 <= ours["solver_call_share"] <= 1.0
     assert "drake_diffik" in peers
+    # Each peer is compared with ours on its own problem: DiffIK's has no ball, mink's has.
+    assert peers["drake_diffik"]["compared_with"] == "ours_free"
+    assert peers.get("mink", {"compared_with": "ours"})["compared_with"] == "ours"
     for peer in peers.values():
         assert {"median_us", "ratio", "max_violation"} <= set(peer)
         _timed(peer)
-        assert peer["ratio"] == pytest.approx(ours["median_us"] / peer["median_us"], rel=1e-12)
-    # DiffIK has no fixture: pushed 40 ticks × 10 µm, the tip leaves the 0.1 mm ball.
+        same = results[peer["compared_with"]]
+        assert peer["ratio"] == pytest.approx(same["median_us"] / peer["median_us"], rel=1e-12)
+    # DiffIK has no fixture: pushed 40 ticks × 10 µm, the tip leaves the 0.1 mm ball — and so
+    # does ours without one, to the same place: the same problem, solved alike.
+    free = results["ours_free"]
+    _timed(free)
     assert peers["drake_diffik"]["max_violation"] > BALL_TOLERANCE
+    assert free["max_violation"] == pytest.approx(peers["drake_diffik"]["max_violation"], rel=1e-3)
+    assert free["holds"] == 0 and free["solver_call_share"] == 0.0
     # Our polyhedral ball, pushed at its farthest vertex, lets the tip reach that vertex.
     reach = circumradius(spread_sphere_facets(PEER_FACETS)) - 1
     assert results["ours_polyhedral"]["max_violation_ratio"] == pytest.approx(reach, abs=1e-3)

@@ -9,7 +9,8 @@ Three parts (see each module):
     and the simulation's real-time factor at 1 kHz; :mod:`vf_drake.bench.lcm_loop` — the same
     tick with the robot in another process over LCM, at real time;
 (c) :mod:`vf_drake.bench.peers` — vf_drake, Drake's ``DoDifferentialInverseKinematics`` and
-    mink's ``solve_ik`` on the equivalent problem: time, ours/peer ratio, constraint violation.
+    mink's ``solve_ik`` on the equivalent problem: time, ours/peer ratio (ours on each peer's
+    own problem: no bound for DiffIK, the ball for mink), constraint violation.
 
 Every figure is a median (and p99) over many repetitions after a warm-up; ``--quick`` takes few
 repetitions and short runs (for the tests). The JSON layout::
@@ -17,8 +18,9 @@ repetitions and short runs (for the tests). The JSON layout::
     {"solve_table": [{"constraints", "representation", "solver", "median_us", "p99_us", ...}],
      "ticks": {SCENARIO: {"median_us", "p99_us", "real_time_factor", ...}},
      "lcm_loop": {SCENARIO: {"median_us", "p99_us", "holds", "published", ...}},
-     "peers": {NAME: {"median_us", "ratio", "max_violation", ...}},
-     "ours": {...}, "ours_polyhedral": {...}, "targets": {...}, "machine": {...}}
+     "peers": {NAME: {"median_us", "ratio", "compared_with", "max_violation", ...}},
+     "ours": {...}, "ours_polyhedral": {...}, "ours_free": {...}, "targets": {...},
+     "machine": {...}}
 
 Times are wall-clock µs on this machine; ``max_violation`` is in m.
 """
@@ -148,6 +150,7 @@ def RunBench(json_path=None, quick: bool = False, *, scenarios=None) -> int:
         "peer_problem": peers["problem"],
         "ours": peers["ours"],
         "ours_polyhedral": peers["ours_polyhedral"],
+        "ours_free": peers["ours_free"],
         "machine": machine,
         "quick": bool(quick),
     }

@@ -11,7 +11,9 @@ solve, checks) and the largest distance beyond ε the tip reaches.
   (a Lorentz cone) and the user's input followed (``BallFixtures``), as a scenario runs it: the
   objective's minimiser, then the active-set step (the ball held on its sphere), Clarabel when
   neither is the optimum — ``solver_call_share`` says how often it was; ``ours_polyhedral`` is
-  the same with the 32-facet ball mink gets.
+  the same with the 32-facet ball mink gets; ``ours_free`` follows the input with no ball
+  (:class:`~vf_drake.fixtures.follow_input.FollowInput` on all six components, the joint box
+  its only bound): DiffIK's problem.
 * ``drake_diffik``: ``DoDifferentialInverseKinematics`` (its default OSQP) following the same
   velocity with the plant's position and velocity limits — it has no fixture, so the tip
   leaves the ball freely.
@@ -21,7 +23,9 @@ solve, checks) and the largest distance beyond ε the tip reaches.
 
 Directions: the polyhedron's farthest vertices (where tangent facets let a frame furthest out)
 and directions spread over the sphere. The methods take turns, direction by direction, so that
-the machine's load falls on all alike. The ratio is ours/peer of the median tick time.
+the machine's load falls on all alike. Each peer's ratio is ours/peer of the median tick time,
+against ours on that peer's problem (:data:`EQUIVALENT`): ``ours_free`` for DiffIK, ``ours``
+(the bound held exactly) for mink.
 """
 
 import time
@@ -35,6 +39,7 @@ from pydrake.multibody.inverse_kinematics import (
 
 from vf_drake.bench.setup import PERIOD, BallFixtures, BenchRobot, TimingStats
 from vf_drake.errors import VfDrakeError
+from vf_drake.fixtures.follow_input import FollowInput
 from vf_drake.polyhedra import spread_sphere_facets
 from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.simulation import Kinematics
@@ -43,6 +48,10 @@ from vf_drake.simulation import Kinematics
 PEER_FACETS = 32
 #: The user's push speed (m/s).
 PUSH_SPEED = 0.01
+#: Which of our methods solves each peer's problem: DiffIK has no bound, mink holds the ball.
+EQUIVALENT = {"drake_diffik": "ours_free", "mink": "ours"}
+#: Our methods, each reported apart from the peers.
+OURS = ("ours", "ours_polyhedral", "ours_free")
 
 
 def PushDirections(facets: np.ndarray, num_vertices: int, num_spread: int) -> np.ndarray:
@@ -78,20 +87,25 @@ def MeasurePeers(
         progress: Called with one line per method.
 
     Returns:
-        ``{"ours": METHOD, "ours_polyhedral": METHOD, "peers": {name: METHOD + "ratio"},
-        "skipped": {name: reason}, "problem": {...}}`` where METHOD is ``{"median_us",
-        "p99_us", "max_violation" (m), "max_violation_ratio" (of ε),
-        "violation_ratio_by_direction", "holds", "ticks"}``, ours also with
-        ``"solver_call_share"`` (timed ticks on which Clarabel ran), and ``ratio`` is ours'
-        median over the peer's.
+        ``{"ours": METHOD, "ours_polyhedral": METHOD, "ours_free": METHOD,
+        "peers": {name: METHOD + "ratio", "compared_with"}, "skipped": {name: reason},
+        "problem": {...}}`` where METHOD is ``{"median_us", "p99_us", "max_violation" (m),
+        "max_violation_ratio" (of ε), "violation_ratio_by_direction", "holds", "ticks"}``,
+        ours also with ``"solver_call_share"`` (timed ticks on which Clarabel ran), and
+        ``ratio`` is the median of ours on the peer's problem (``compared_with``, one of
+        :data:`OURS`) over the peer's.
     """
     fixtures = BallFixtures(robot.frame, robot.p_WF0)
     tolerance = fixtures[0].tolerance
     facets = spread_sphere_facets(PEER_FACETS)
     directions = PushDirections(facets, num_vertices, num_spread)
     methods = {
-        "ours": _OursStep(robot, "exact", None),
-        "ours_polyhedral": _OursStep(robot, "polyhedral", facets),
+        "ours": _OursStep(robot, BallFixtures(robot.frame, robot.p_WF0)),
+        "ours_polyhedral": _OursStep(
+            robot,
+            BallFixtures(robot.frame, robot.p_WF0, representation="polyhedral", facets=facets),
+        ),
+        "ours_free": _OursStep(robot, [FollowInput("follow", robot.frame)]),
         "drake_diffik": _DiffIkStep(robot),
     }
     skipped = {}
@@ -119,16 +133,15 @@ def MeasurePeers(
             f"  peers {name:<16} median {r['median_us']:7.1f} µs  p99 {r['p99_us']:8.1f} µs  "
             f"beyond ε {r['max_violation'] * 1e6:9.3f} µm ({100 * r['max_violation_ratio']:.1f}%)"
         )
-    ours = results.pop("ours")
-    ours_polyhedral = results.pop("ours_polyhedral")
-    for summary, name in ((ours, "ours"), (ours_polyhedral, "ours_polyhedral")):
+    ours = {name: results.pop(name) for name in OURS}
+    for name, summary in ours.items():
         calls = methods[name].solver_calls[-summary["ticks"] :]
         summary["solver_call_share"] = float(np.mean(calls))
-    for r in results.values():
-        r["ratio"] = ours["median_us"] / r["median_us"]
+    for name, r in results.items():
+        r["compared_with"] = EQUIVALENT[name]
+        r["ratio"] = ours[EQUIVALENT[name]]["median_us"] / r["median_us"]
     return {
-        "ours": ours,
-        "ours_polyhedral": ours_polyhedral,
+        **ours,
         "peers": results,
         "skipped": skipped,
         "problem": {
@@ -193,10 +206,7 @@ class _ClosedLoop:
 class _OursStep:
     """One vf_drake tick: ``VirtualFixtureProblem.Solve`` (kinematics, rows, solve, checks)."""
 
-    def __init__(self, robot, representation, facets):
-        fixtures = BallFixtures(
-            robot.frame, robot.p_WF0, representation=representation, facets=facets
-        )
+    def __init__(self, robot, fixtures):
         self.problem = VirtualFixtureProblem(
             robot.plant, fixtures, joint_limits=robot.joint_limits, command_frame=robot.frame
         )

@@ -8,6 +8,8 @@ targets; it only reads the results (nothing here is measured or assumed).
 
 import math
 
+from vf_drake.bench.peers import OURS
+
 #: The issue's targets: controller tick medians (µs), real-time factor, growth, ratio.
 RCM_TICK_LIMIT_US = 100.0
 SUTURING_TICK_LIMIT_US = 150.0
@@ -23,9 +25,12 @@ _REPRESENTATION_LABELS = {"polyhedral": "poly", "paper_sphere": "n×m", "exact":
 _PEER_LABELS = {
     "ours": "vf_drake, exact ball",
     "ours_polyhedral": "vf_drake, polyhedral ball",
+    "ours_free": "vf_drake, no ball",
     "drake_diffik": "Drake DoDifferentialInverseKinematics (no ball)",
     "mink": "mink solve_ik (daqp), polyhedral ball",
 }
+#: How the ratio column names the method of ours a peer is compared with.
+_SHORT = {"ours": "exact", "ours_polyhedral": "poly", "ours_free": "free"}
 
 
 def Targets(results: dict) -> dict:
@@ -232,32 +237,37 @@ def _FormatLcmLoop(loops: dict) -> str:
 
 def _FormatPeers(results: dict) -> str:
     problem = results["peer_problem"]
+    rows = [(name, results[name]) for name in OURS if name in results]
+    rows += list(results["peers"].items())
+    labels = []
+    for name, r in rows:
+        label = _PEER_LABELS.get(name, name)
+        if "solver_call_share" in r:
+            label += f" (Clarabel on {100 * r['solver_call_share']:.0f} % of ticks)"
+        labels.append(label)
+    width = max(50, *(len(label) for label in labels))
     header = (
-        f"{'method':<50} {'median µs':>10} {'p99 µs':>9} {'ours/peer':>10} "
+        f"{'method':<{width}} {'median µs':>10} {'p99 µs':>9} {'ours/peer':>14} "
         f"{'beyond ε µm':>12} {'% of ε':>7}"
     )
     lines = [
         f"(c) Peers on the equivalent problem: the tool tip pushed out of a "
         f"{problem['tolerance_m'] * 1e3:g} mm ball at {problem['push_speed_m_per_s'] * 1e3:g} "
         f"mm/s, {len(problem['directions'])} directions × {problem['ticks_per_direction']} "
-        f"ticks; polyhedral balls have {problem['facets']} facets:",
+        f"ticks; polyhedral balls have {problem['facets']} facets; each peer's ratio is against "
+        "ours on its problem (free: no ball; exact: the ball held exactly):",
         header,
         "-" * len(header),
     ]
-    rows = [("ours", results["ours"]), ("ours_polyhedral", results["ours_polyhedral"])]
-    rows += list(results["peers"].items())
-    for name, r in rows:
-        ratio = "" if name.startswith("ours") else f"{r['ratio']:.2f}"
-        label = _PEER_LABELS.get(name, name)
-        if "solver_call_share" in r:
-            label += f" (Clarabel on {100 * r['solver_call_share']:.0f} % of ticks)"
+    for label, (_, r) in zip(labels, rows):
+        ratio = f"{r['ratio']:.2f} ({_SHORT[r['compared_with']]})" if "ratio" in r else ""
         lines.append(
-            f"{label:<50} {_fmt(r['median_us']):>10} "
-            f"{_fmt(r['p99_us']):>9} {ratio:>10} {_um(r['max_violation']):>12} "
+            f"{label:<{width}} {_fmt(r['median_us']):>10} "
+            f"{_fmt(r['p99_us']):>9} {ratio:>14} {_um(r['max_violation']):>12} "
             f"{100 * r['max_violation_ratio']:>6.1f}%"
         )
     for name, reason in results.get("peers_skipped", {}).items():
-        lines.append(f"{_PEER_LABELS.get(name, name):<50} skipped: {reason}")
+        lines.append(f"{_PEER_LABELS.get(name, name):<{width}} skipped: {reason}")
     return "\n".join(lines)
 
 
