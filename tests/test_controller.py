@@ -1,5 +1,6 @@
 """VirtualFixtureController as a System: ports, one tick, hold latch, closed loop."""
 
+import math
 import time
 
 import numpy as np
@@ -161,9 +162,16 @@ def test_closed_loop_absorbs_a_disturbance(arm, tip, tip_kinematics):
     assert off.error(k) < 1e-6  # 2 mm off at 10 mm/s correction: back within 0.2 s
 
 
-def test_bad_control_period_is_refused(arm, line):
-    with pytest.raises(FixtureError, match="control_period must be finite and > 0 s"):
-        VirtualFixtureController(arm, [line], control_period=-1e-3)
+@pytest.mark.parametrize("period", [-1e-3, 0.0, math.inf, "1e-3", None, True])
+def test_bad_control_period_is_refused(arm, line, period):
+    # A string or None too: not a TypeError from deep inside, but the same one line.
+    with pytest.raises(FixtureError, match=r"^control_period must be finite and > 0 s; got "):
+        VirtualFixtureController(arm, [line], control_period=period)
+
+
+def test_control_period_may_be_a_numpy_scalar(arm, line):
+    controller = VirtualFixtureController(arm, [line], control_period=np.float32(1e-3))
+    assert controller.control_period == pytest.approx(1e-3) and controller.control_period > 0
 
 
 def test_non_finite_initial_state_is_refused(arm, line):

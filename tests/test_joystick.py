@@ -179,4 +179,4 @@ def test_updates_once_per_poll_period(meshcat):
 def test_bad_poll_period_is_a_clear_error():
     with pytest.raises(ScenarioError) as e:
         Joystick(replace(CONFIG, poll_period=0.0))
-    assert str(e.value) == "field 'input.joystick.poll_period': must be > 0 s; got 0.0"
+    assert str(e.value) == "field 'input.joystick.poll_period': must be finite and > 0 s; got 0.0"

@@ -201,4 +201,4 @@ def test_lcm_message_with_the_wrong_layout_is_invalid():
 def test_bad_period_is_a_clear_error():
     with pytest.raises(ScenarioError) as e:
         MasterRobot(replace(MasterConfig()), period=-1.0)
-    assert str(e.value) == "the master's period must be > 0 s; got -1.0"
+    assert str(e.value) == "the master's period must be finite and > 0 s; got -1.0"

@@ -159,6 +159,8 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
         (Q0, None, H, r"V_user must be \[ω; v\], shape \(6,\); got \(\)"),
         (Q0, np.zeros(6), 0.0, "the period must be finite and > 0 s; got 0.0"),
         (Q0, np.zeros(6), math.nan, "the period must be finite and > 0 s; got nan"),
+        (Q0, np.zeros(6), None, "the period must be finite and > 0 s; got None"),
+        (Q0, np.zeros(6), "1e-3", "the period must be finite and > 0 s; got '1e-3'"),
     ],
 )
 def test_malformed_arguments_are_a_clear_error_not_a_crash(

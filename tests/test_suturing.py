@@ -106,7 +106,8 @@ def test_a_tilted_normal_is_made_perpendicular_to_the_chord():
         ([0, 0, 0], [0, 0, 0], [0, 0, 1], R, "the entry and exit points coincide"),
         ([0, 0, 0], [0.01, 0, 0], [1, 0, 0], R,
          "the surface normal is parallel to the entry–exit line"),
-        ([0, 0, 0], [0.01, 0, 0], [0, 0, 1], -1.0, "the needle radius must be > 0 m; got -1.0"),
+        ([0, 0, 0], [0.01, 0, 0], [0, 0, 1], -1.0,
+         "the needle radius must be finite and > 0 m; got -1.0"),
     ],
 )  # fmt: skip
 def test_impossible_bites_raise(entry, exit_, normal, radius, message):

@@ -1,10 +1,37 @@
 """Range checks for configuration values; each calls ``fail(field, message)`` when one fails.
 
 ``fail`` raises (see :func:`vf_drake.scenario.CheckScenario`), so a check never returns on a
-bad value.
+bad value. :func:`finite_positive` is the one for a constructor's or a call's own argument.
 """
 
 import math
+from numbers import Real
+
+
+def finite_positive(value, what: str, unit: str = "", *, error=None) -> float:
+    """``value`` as a float if it is a finite number > 0 (numpy's scalars included).
+
+    Args:
+        value: The argument.
+        what: Its name in the message, e.g. ``"control_period"``.
+        unit: Its unit, e.g. ``"s"``, for the message.
+        error: The exception type to raise; :class:`~vf_drake.errors.FixtureError` by default.
+
+    Raises:
+        error: ``"{what} must be finite and > 0 {unit}; got {value}"`` — for NaN, ±inf, ≤ 0,
+            and for what is not a number at all (a string, None, a bool), which would otherwise
+            fail later with a TypeError that names nothing.
+    """
+    if isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value):
+        if value > 0:
+            return float(value)
+    if error is None:
+        from vf_drake.errors import FixtureError
+
+        error = FixtureError
+    unit = f" {unit}" if unit else ""
+    shown = value if isinstance(value, Real) else repr(value)  # np.float64(nan) reads "nan"
+    raise error(f"{what} must be finite and > 0{unit}; got {shown}")
 
 
 def positive(fail, name: str, value, upper: float | None = None) -> None:

@@ -7,6 +7,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.safety import Status, TickReport
@@ -140,16 +141,14 @@ class VirtualFixtureController(LeafSystem):
         **problem_kwargs,
     ):
         super().__init__()
-        if not (np.isfinite(control_period) and control_period > 0):
-            raise FixtureError(f"control_period must be finite and > 0 s; got {control_period}")
+        control_period = finite_positive(control_period, "control_period", "s")
         if not (np.isfinite(setpoint_lead) and 0 <= setpoint_lead <= control_period):
             raise FixtureError(
                 f"setpoint_lead must be in [0, control_period] s; got {setpoint_lead}"
             )
         if step_from not in STEP_FROM:
             raise FixtureError(f"step_from must be 'measured' or 'command'; got {step_from!r}")
-        if not (math.isfinite(resync_steps) and resync_steps > 0):
-            raise FixtureError(f"resync_steps must be finite and > 0; got {resync_steps}")
+        finite_positive(resync_steps, "resync_steps")
         self.setpoint_lead = float(setpoint_lead)
         self.step_from = step_from
         self.wall_clock = bool(wall_clock)

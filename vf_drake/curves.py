@@ -22,6 +22,7 @@ from pydrake.math import BsplineBasis
 from pydrake.trajectories import BsplineTrajectory
 from scipy.interpolate import make_interp_spline
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import FixtureError
 
 #: Spacing (m of the chord-length parameter) of the table used to seed closest-point searches
@@ -80,8 +81,7 @@ def polyline_samples(vertices, spacing: float) -> tuple[np.ndarray, np.ndarray]:
         raise FixtureError("vertices must be finite")
     if V.shape[1] == 2:
         V = np.column_stack((V, np.zeros(len(V))))
-    if not (math.isfinite(spacing) and spacing > 0):
-        raise FixtureError(f"the sample spacing must be finite and > 0 m; got {spacing}")
+    finite_positive(spacing, "the sample spacing", "m")
     samples = [V[0]]
     indices = [0]
     for i, (a, b) in enumerate(itertools.pairwise(V)):

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from vf_drake.checks import finite_positive
+
 #: The LCM providers a URL may name (``udpm://239.255.76.67:7667``, ``memq://``, ...).
 LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
 
@@ -71,11 +73,8 @@ class MessageFreshness:
     """
 
     def __init__(self, system, message_port, stamp, *, period: float, timeout: float, what: str):
-        from vf_drake.errors import FixtureError
-
         for name, value in (("period", period), ("timeout", timeout)):
-            if not (math.isfinite(value) and value > 0):
-                raise FixtureError(f"{what}'s {name} must be finite and > 0 s; got {value}")
+            finite_positive(value, f"{what}'s {name}", "s")
         self._port = message_port
         self._stamp = stamp
         self.timeout = float(timeout)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.fixtures.base import Fixture
 from vf_drake.fixtures.joint_limits import JointLimits
@@ -245,8 +246,12 @@ class VirtualFixtureProblem:
             message = f"phase {phase} is not in 0..{len(self.phases) - 1}"
             return self._Held(Status.INPUT_INVALID, message)
         q = checked_positions(q, self._n)
-        if not (period > 0.0 and math.isfinite(period)):
-            raise FixtureError(f"the period must be finite and > 0 s; got {period}")
+        try:
+            period_ok = period > 0.0 and math.isfinite(period)
+        except TypeError:  # not a number: the check below says so
+            period_ok = False
+        if not period_ok:
+            finite_positive(period, "the period", "s")
         if not math.isfinite(float(q.sum())):
             return self._Held(Status.NON_FINITE, "the measured joint positions are not finite")
         context = self._context

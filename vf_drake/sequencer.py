@@ -3,6 +3,7 @@
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import FixtureError
 
 # Discrete state layout: [phase, consecutive checks with every goal met, phase start time].
@@ -51,8 +52,7 @@ class Sequencer(LeafSystem):
         super().__init__()
         if not phases:
             raise FixtureError("a Sequencer needs at least one phase")
-        if not (np.isfinite(period) and period > 0):
-            raise FixtureError(f"period must be finite and > 0 s; got {period}")
+        finite_positive(period, "period", "s")
         if dwell < 1:
             raise FixtureError(f"dwell must be ≥ 1; got {dwell}")
         if not 0 <= initial_phase < len(phases):

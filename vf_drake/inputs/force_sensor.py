@@ -17,7 +17,6 @@ before the command reaches the controller.
                    (a real sensor: reading, reading_valid in place of wrench and noise)
 """
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -33,6 +32,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import LinearSystem, RandomSource
 from scipy import signal
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import cross3, norm3, twist
 from vf_drake.inputs.config import ForceSensorConfig
@@ -308,8 +308,7 @@ AddLcmForceTorque` connects them):
 
     def __init__(self, plant, command_frame: TaskFrame, config: ForceSensorConfig, period: float):
         super().__init__()
-        if not (math.isfinite(period) and period > 0):
-            raise ScenarioError(f"the force sensor's period must be > 0 s; got {period!r}")
+        finite_positive(period, "the force sensor's period", "s", error=ScenarioError)
         self.config = config
         builder = DiagramBuilder()
         reading = builder.AddNamedSystem(

@@ -9,11 +9,10 @@ sliders when no gamepad has been seen. The buttons always come from Meshcat: a g
 to relax the constraints.
 """
 
-import math
-
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import twist
 from vf_drake.inputs.config import JoystickConfig
@@ -88,10 +87,9 @@ class Joystick(LeafSystem):
 
     def __init__(self, config: JoystickConfig, meshcat=None):
         super().__init__()
-        if not (math.isfinite(config.poll_period) and config.poll_period > 0):
-            raise ScenarioError(
-                f"field 'input.joystick.poll_period': must be > 0 s; got {config.poll_period!r}"
-            )
+        finite_positive(
+            config.poll_period, "field 'input.joystick.poll_period':", "s", error=ScenarioError
+        )
         self.config = config
         self._meshcat = meshcat
         self._scale = np.r_[[config.max_angular_speed] * 3, [config.max_speed] * 3]

@@ -25,6 +25,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import twist
 from vf_drake.inputs.config import MasterConfig
@@ -104,8 +105,7 @@ class MasterRobot(LeafSystem):
 
     def __init__(self, config: MasterConfig, period: float):
         super().__init__()
-        if not (math.isfinite(period) and period > 0):
-            raise ScenarioError(f"the master's period must be > 0 s; got {period!r}")
+        finite_positive(period, "the master's period", "s", error=ScenarioError)
         self.config = config
         self.period = float(period)
         self._R_WB = RotationMatrix(RollPitchYaw(config.world_from_master_rpy)).matrix()

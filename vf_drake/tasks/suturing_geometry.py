@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 
+from vf_drake.checks import finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.geometry import unit
 
@@ -64,9 +65,7 @@ class BiteGeometry:
         """
         a = np.asarray(entry_W, dtype=float).reshape(3)
         b = np.asarray(exit_W, dtype=float).reshape(3)
-        radius = float(radius)
-        if not (math.isfinite(radius) and radius > 0):
-            raise FixtureError(f"the needle radius must be > 0 m; got {radius}")
+        radius = finite_positive(radius, "the needle radius", "m")
         chord = float(np.linalg.norm(b - a))
         if chord < 1e-9:
             raise FixtureError("the entry and exit points coincide")
