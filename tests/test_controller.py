@@ -19,14 +19,14 @@ from vf_drake import (
 from vf_drake.controller import STATUS_FIELDS
 
 from mixed_arm import Q0
+from tip_fixtures import PUSH, line_along_x
 
 H = 1e-3
-PUSH = np.r_[0, 0, 0, 0.004, 0.001, 0]  # 4 mm/s along the line, 1 mm/s across it
 
 
 @pytest.fixture
 def line(tip, tip_kinematics):
-    return MoveAlongLine("line", tip, ([*tip_kinematics.p_WF], [1.0, 0.0, 0.0]))
+    return line_along_x(tip, tip_kinematics)
 
 
 def _controller(arm, line):

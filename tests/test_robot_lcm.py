@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vf_drake import FixtureError, MoveAlongLine, Status, VirtualFixtureController
+from vf_drake import FixtureError, Status, VirtualFixtureController
 from vf_drake.cli import main
 from vf_drake.diagram import BuildSimulation, MakeControlModel
 from vf_drake.kinematics import joint_names
@@ -26,9 +26,9 @@ from vf_drake.simulation import Kinematics, RunScenario
 
 from mixed_arm import Q0
 from scenario_tasks import checked_scenario, line_on_lcm
+from tip_fixtures import PUSH, line_along_x
 
 H = 1e-3
-PUSH = np.r_[0, 0, 0, 0.004, 0.001, 0]  # 4 mm/s along the line, 1 mm/s across it
 
 
 class RobotRig:
@@ -38,7 +38,7 @@ class RobotRig:
     def __init__(self, arm, tip, tip_kinematics, *, first_state=True):
         self.lcm = DrakeLcm("memq://")
         builder = DiagramBuilder()
-        line = MoveAlongLine("line", tip, ([*tip_kinematics.p_WF], [1.0, 0.0, 0.0]))
+        line = line_along_x(tip, tip_kinematics)
         self.controller = builder.AddSystem(
             VirtualFixtureController(arm, [line], control_period=H)
         )

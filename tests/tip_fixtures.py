@@ -1,6 +1,11 @@
 """Fixtures placed where the tool tip starts, for the core tests on the mixed arm."""
 
+import numpy as np
+
 from vf_drake import MoveAlongLine, StayOnPoint
+
+#: The user's twist [ω; v] for :func:`line_along_x`: 4 mm/s along the line, 1 mm/s across it.
+PUSH = np.r_[0, 0, 0, 0.004, 0.001, 0]
 
 
 def point_at_tip(tip, k, **kw):
