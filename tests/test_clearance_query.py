@@ -203,3 +203,33 @@ def test_box_is_not_a_polytope_of_the_robot(scene):
         "straight_tool::shaft_collision": True,
         "straight_tool::handle_collision": False,
     }
+
+
+def test_candidates_provably_out_of_reach_skip_the_exact_query(monkeypatch):
+    """While the shaft stays further from its broadphase candidates than the influence distance
+    by more than it has moved since they were measured, no exact query runs — and the pairs are
+    those a fresh query finds, tick after tick, as the shaft drifts toward the wall and in."""
+    import vf_drake.clearance.query as query_module
+
+    _, plant, tick = MakeClearanceScene()
+    calls = []
+    exact = query_module.SegmentPolytopes
+    monkeypatch.setattr(query_module, "SegmentPolytopes", lambda *a: calls.append(1) or exact(*a))
+    cached = make_query(plant, forbidden=("wall",))
+    reach = 0.0005
+    found, measured = [], []
+    for k in range(61):  # the stage moves toward the wall, 10 µm a tick: φ 0.79 → 0.19 mm
+        q = np.zeros(7)
+        q[0] = -0.0006 + 1e-5 * k
+        SetQ(tick, q)
+        before = len(calls)
+        pairs = cached.Pairs(tick.plant_context, reach)
+        measured.append(len(calls) - before)
+        fresh = make_query(plant, forbidden=("wall",)).Pairs(tick.plant_context, reach)
+        assert [(p.distance, p.feature) for p in pairs] == [(p.distance, p.feature) for p in fresh]
+        found.append(len(pairs))
+    assert found[0] == 0 and found[-1] > 0  # out of reach at first, in reach by the end
+    # Measured on the first tick, then skipped while the 0.29 mm margin lasts, then every tick.
+    skipped = [k for k, m in enumerate(measured) if not m]
+    assert measured[0] == 1 and skipped == list(range(1, len(skipped) + 1))
+    assert 20 <= len(skipped) <= 29

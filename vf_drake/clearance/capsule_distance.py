@@ -139,7 +139,9 @@ class Polytope:
 class PolytopeBatch:
     """K polytopes padded to the same number of faces F and edges E (the padding repeats each
     one's first face and edge, which changes no minimum). Fields as in :class:`Polytope`, with
-    a leading K axis."""
+    a leading K axis, and two of their products that every query would otherwise recompute:
+    ``side_normals_T`` (each face's side normals as columns, (K, F, 3, 3), for one batched
+    matrix product) and ``edge_start_dots`` (each edge's start · its vector, (K, E))."""
 
     normals: np.ndarray
     offsets: np.ndarray
@@ -149,6 +151,8 @@ class PolytopeBatch:
     edge_vectors: np.ndarray
     edge_lengths2: np.ndarray
     edge_sharp: np.ndarray
+    side_normals_T: np.ndarray
+    edge_start_dots: np.ndarray
 
     @staticmethod
     def Stack(polytopes: list) -> "PolytopeBatch":
@@ -162,20 +166,30 @@ class PolytopeBatch:
         def stack(name, size):
             return np.array([pad(getattr(p, name), size) for p in polytopes])
 
+        side_normals = stack("side_normals", F)
+        edge_starts = stack("edge_starts", E)
+        edge_vectors = stack("edge_vectors", E)
         return PolytopeBatch(
             stack("normals", F),
             stack("offsets", F),
-            stack("side_normals", F),
+            side_normals,
             stack("side_offsets", F),
-            stack("edge_starts", E),
-            stack("edge_vectors", E),
+            edge_starts,
+            edge_vectors,
             stack("edge_lengths2", E),
             stack("edge_sharp", E),
+            np.ascontiguousarray(np.swapaxes(side_normals, -1, -2)),
+            np.einsum("kei,kei->ke", edge_starts, edge_vectors),
         )
 
     def Take(self, index) -> "PolytopeBatch":
         """The batch of the polytopes at ``index`` (an index array)."""
         return PolytopeBatch(*(getattr(self, f.name)[index] for f in fields(self)))
+
+
+def _Clip01(x):
+    """x clipped to [0, 1] (NaN stays NaN): ``np.clip``'s result at half its call's cost."""
+    return np.minimum(np.maximum(x, 0.0), 1.0)
 
 
 def _SegmentParameters(a, e, b, c, f):
@@ -184,14 +198,10 @@ def _SegmentParameters(a, e, b, c, f):
     f = d2·r with r = p0 − q0. Parallel segments (zero denominator) start from s = 0."""
     denom = a * e - b * b
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denom > 1e-12 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        s = np.where(denom > 1e-12 * a * e, _Clip01((b * f - c * e) / denom), 0.0)
         t = (b * s + f) / e
-        s = np.where(
-            t < 0.0,
-            np.clip(-c / a, 0.0, 1.0),
-            np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s),
-        )
-    return s, np.clip(t, 0.0, 1.0)
+        s = np.where(t < 0.0, _Clip01(-c / a), np.where(t > 1.0, _Clip01((b - c) / a), s))
+    return s, _Clip01(t)
 
 
 def ClosestSegmentSegment(p0, p1, q0, q1):
@@ -268,7 +278,7 @@ def SegmentPolytopes(a: np.ndarray, b: np.ndarray, batch: PolytopeBatch) -> "Clo
     """
     K = len(batch.normals)
     n = batch.normals  # (K, F, 3)
-    ends = np.stack((a, b))  # (2, 3)
+    ends = np.array((a, b))  # (2, 3)
     h = n @ ends.T - batch.offsets[:, :, None]  # (K, F, 2): each end's height over each face
     da, db = h[..., 0], h[..., 1]
     # Does the segment enter the polytope? Clip it by every face's half-space (Cyrus–Beck):
@@ -280,8 +290,8 @@ def SegmentPolytopes(a: np.ndarray, b: np.ndarray, batch: PolytopeBatch) -> "Clo
     ).min(axis=1)
 
     # Each end's projection on the faces it lies outside of, where inside the triangle.
-    proj = ends[None, None, :, :] - h[..., None] * n[:, :, None, :]  # (K, F, 2, 3)
-    side = np.einsum("kfji,kfpi->kfpj", batch.side_normals, proj)
+    proj = ends - h[..., None] * n[:, :, None, :]  # (K, F, 2, 3)
+    side = proj @ batch.side_normals_T  # (K, F, 2, 3): each side's normal · the projection
     inside = (h > 0.0) & (side >= batch.side_offsets[:, :, None, :]).all(axis=-1)
     face_d = np.where(inside, h, np.inf)  # (K, F, 2)
     face_best = face_d.argmin(axis=1)  # (K, 2)
@@ -289,11 +299,12 @@ def SegmentPolytopes(a: np.ndarray, b: np.ndarray, batch: PolytopeBatch) -> "Clo
     end = np.arange(2)[None, :]
     face_min = face_d[k, face_best, end]  # (K, 2)
     face_y = proj[k, face_best, end]  # (K, 2, 3)
-    # Each end against each edge.
+    # Each end against each edge: t = (end − e0)·d2 / |d2|², as end·d2 − e0·d2.
     e0, d2 = batch.edge_starts, batch.edge_vectors  # (K, E, 3)
     Ee = batch.edge_lengths2
-    t = np.einsum("kpei,kei->kpe", ends[None, :, None, :] - e0[:, None], d2) / Ee[:, None]
-    edge_y = e0[:, None] + np.clip(t, 0.0, 1.0)[..., None] * d2[:, None]  # (K, 2, E, 3)
+    e0d2 = batch.edge_start_dots  # (K, E)
+    t = (np.swapaxes(d2 @ ends.T, 1, 2) - e0d2[:, None]) / Ee[:, None]  # (K, 2, E)
+    edge_y = e0[:, None] + _Clip01(t)[..., None] * d2[:, None]  # (K, 2, E, 3)
     gap = ends[None, :, None, :] - edge_y
     edge_d2 = np.einsum("kpei,kpei->kpe", gap, gap)
     edge_best = edge_d2.argmin(axis=2)  # (K, 2)
@@ -302,16 +313,16 @@ def SegmentPolytopes(a: np.ndarray, b: np.ndarray, batch: PolytopeBatch) -> "Clo
     end_d = np.where(end_use_face, face_min, edge_min)  # (K, 2)
     end_y = np.where(end_use_face[..., None], face_y, edge_y[k, end, edge_best])  # (K, 2, 3)
 
-    # The segment against each edge (Ericson, Real-Time Collision Detection, §5.1.9).
+    # The segment against each edge (Ericson, Real-Time Collision Detection, §5.1.9), with
+    # r = a − e0: d2·r = d2·a − e0·d2 and d1·r = d1·a − d1·e0.
     d1 = b - a
     A = float(d1 @ d1)
-    r = a - e0
-    f = np.einsum("kei,kei->ke", d2, r)
+    f = d2 @ a - e0d2  # (K, E)
     if A <= _EPS:  # the segment is a point
         s = np.zeros_like(f)
-        t = np.clip(f / Ee, 0.0, 1.0)
+        t = _Clip01(f / Ee)
     else:
-        s, t = _SegmentParameters(A, Ee, d2 @ d1, r @ d1, f)
+        s, t = _SegmentParameters(A, Ee, d2 @ d1, float(d1 @ a) - e0 @ d1, f)
     x = a + s[..., None] * d1
     y = e0 + t[..., None] * d2
     gap = x - y

@@ -52,6 +52,7 @@ from vf_drake.clearance.shape_bounds import (
     HalfSpaces,
 )
 from vf_drake.errors import FixtureError, format_choices
+from vf_drake.geometry import norm3
 
 BROADPHASES = ("bounds", "scene_graph")
 NARROWPHASES = ("exact", "scene_graph")
@@ -144,6 +145,33 @@ class _Robot:
     def segment(self) -> bool:
         """True for a capsule (a segment core), False for a sphere (a point)."""
         return bool(np.any(self.a_G != self.b_G))
+
+
+class _Candidates:
+    """One robot geometry's polytope candidates (``index``) as a batch, and the distance they
+    were all at least at from the segment [a0, b0] when it was last measured.
+
+    A segment whose ends each moved by at most δ is within δ of where it was, so it is still
+    at least ``distance − δ`` from each candidate: while that exceeds the influence distance
+    no candidate can give a row, and the exact query is skipped (:meth:`AllFarther`).
+    """
+
+    def __init__(self, index, batch):
+        self.index = index
+        self.batch = batch
+        self._ends = None  # (a0, b0, their least distance to the candidates (m))
+
+    def Measured(self, a, b, distance: float) -> None:
+        """Records the candidates' least distance from [a, b] (−∞ if one was unmeasured)."""
+        self._ends = (a.copy(), b.copy(), distance)
+
+    def AllFarther(self, a, b, reach: float) -> bool:
+        """True if every candidate is provably farther than ``reach`` (m) from [a, b]."""
+        if self._ends is None:
+            return False
+        a0, b0, distance = self._ends
+        moved = max(norm3(a - a0), norm3(b - b0))
+        return distance - moved > reach
 
 
 def _LargestNorm(rows: np.ndarray) -> float:
@@ -241,6 +269,7 @@ class ClearanceQuery:
             }
         self.radii = np.array([r.radius for r in self.robot])
         self._near = None  # (A, B, reach, candidates) of the broadphase's last answer
+        self._batches = {}  # robot geometry j: its polytope candidates' _Candidates entry
         self._robot_values = {r.gid.get_value() for r in self.robot}
         self._forbidden_values = {
             f.get_value() for f in self.fixed_ids + [m[0] for m in self.moving]
@@ -474,6 +503,15 @@ class ClearanceQuery:
                 fixed.append(index)
         return np.array(fixed, dtype=int), moving
 
+    def _Batch(self, j, index) -> "_Candidates":
+        """Robot geometry j's polytope candidates at ``index``, batched — its last entry again
+        while they are the same (the broadphase keeps them for many ticks)."""
+        cached = self._batches.get(j)
+        if cached is not None and np.array_equal(cached.index, index):
+            return cached
+        self._batches[j] = entry = _Candidates(index, self.polytopes.Take(self.slot[index]))
+        return entry
+
     def _Exact(self, j, R, p, a, b, fixed, max_distance, blocks) -> list:
         """Closed-form distances of robot geometry j to the ``fixed`` candidates (appended to
         ``blocks``); returns the indices left for SceneGraph."""
@@ -486,16 +524,18 @@ class ClearanceQuery:
             poly = fixed[kinds == "polytope"]
             others = fixed[kinds != "polytope"]
         rho = robot.radius
-        if len(poly):
-            batch = self.polytopes.Take(self.slot[poly])
+        candidates = self._Batch(j, poly) if len(poly) else None
+        if candidates is not None and not candidates.AllFarther(a, b, max_distance + rho):
+            batch = candidates.batch
             c = SegmentPolytopes(a, b, batch)
             bad = c.intersects | (c.distance <= 0.0)
+            candidates.Measured(a, b, -math.inf if bad.any() else float(c.distance.min()))
             left.extend(poly[bad])
             # The closest pair; for a capsule also each end's and each corner edge's, so that
             # the segment cannot pivot about one of them into another (see SegmentPolytopes).
             if robot.segment:
                 d = np.concatenate((c.distance[:, None], c.end_distance, c.edge_distance), 1)
-                ends = np.broadcast_to(np.stack((a, b)), c.end_y.shape)
+                ends = np.broadcast_to(np.array((a, b)), c.end_y.shape)
                 X = np.concatenate((c.x[:, None], ends, c.edge_x), axis=1)
                 Y = np.concatenate((c.y[:, None], c.end_y, c.edge_y), axis=1)
                 near = ~bad[:, None] & (d - rho <= max_distance)
