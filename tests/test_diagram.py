@@ -10,6 +10,7 @@ from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.controller import STATUS_FIELDS
 from vf_drake.diagram import BuildSimulation, MakeDiagram
 from vf_drake.logs import LoadLogs
+from vf_drake.metrics import FormatMetrics
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
 
@@ -171,6 +172,16 @@ def test_a_planes_metric_is_the_depth_below_it_not_the_height_above(tmp_path, mo
     assert result.metrics["errors"]["fixture.floor"]["max"] == pytest.approx(depth * 1e3)
     # The command stops on the plane; a dynamic robot's servo overshoots it by ~0.03 mm.
     assert depth < (1e-9 if mode == "kinematic" else 5e-5)
+    # The summary says so: the plane was held, or left by the servo's lag on some ticks.
+    beyond = result.metrics["beyond_tolerance"]
+    printed = FormatMetrics(result.metrics)
+    if mode == "kinematic":
+        assert beyond == {} and "beyond tolerance: none" in printed
+    else:
+        floor, rows = beyond["floor"], len(log.t)  # every logged row, the first one's too
+        assert 0 < floor["ticks"] < floor["of"] == rows
+        assert floor["max"] == pytest.approx(depth * 1e3) and floor["unit"] == "mm"
+        assert f"beyond tolerance: floor on {floor['ticks']} of {rows} ticks" in printed
 
 
 def test_a_damped_approach_keeps_a_dynamic_robot_above_the_plane(tmp_path):
@@ -187,3 +198,4 @@ def test_a_damped_approach_keeps_a_dynamic_robot_above_the_plane(tmp_path):
     height = log.fixture_errors[log.status[:, 2] > 0, 0]
     assert abs(height[-1]) < 1e-5  # still pushed down onto the plane in 0.4 s
     assert result.metrics["errors"]["fixture.floor"]["max"] < 1e-4  # mm: against 0.028
+    assert result.metrics["beyond_tolerance"] == {}  # within the solver's 1 µm slack

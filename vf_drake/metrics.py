@@ -5,6 +5,7 @@ Layout::
     {"scenario", "trials", "ticks",
      "tick_time_us": {"median", "p99"},
      "status_counts": {REASON: count},             # every non-OK tick, by reason
+     "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit"}},  # fixtures not held
      "errors": {NAME: {"mean", "std", "max", "unit"}},
      "values": {NAME: {"mean", "std", "max", "unit"}},
      "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame"} or null,
@@ -15,6 +16,12 @@ five trials so), and ``max`` is the largest value over all ticks of all trials. 
 error is included (mm or deg) as its size, :meth:`~vf_drake.fixtures.base.Fixture.error_size`
 (|error|; for a plane's half-space, the depth below it), with the task's own metrics. The tremor
 attenuation (dB, across trials; ``min`` is the worst trial) is from :mod:`vf_drake.tremor`.
+
+``beyond_tolerance`` lists the fixtures whose logged error left the fixture's tolerance
+(:meth:`~vf_drake.fixtures.base.Fixture.violation`) by more than the solver's accepted slack
+(``safety.bound_tolerance``) on some tick: on how many ``ticks`` of how many (``of``), and by
+how much at most (``max``, mm or deg) — where the robot lagged its command, or a step's
+linearisation missed (a long control period), or a fixture started outside and recovered.
 """
 
 import math
@@ -36,6 +43,8 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
         fixtures = [f for p in task.phases() for f in p.fixtures]
     fixtures = {f.name: f for f in fixtures}
     per_trial: list[dict] = []
+    beyond = {}  # fixture name: [ticks beyond, ticks, the largest excess (SI)]
+    slack = scenario.safety.bound_tolerance
     for log in logs:
         series = {}
         for i, name in enumerate(log.meta.get("fixtures", [])):
@@ -47,6 +56,11 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
                 continue
             scale, unit = fixture.error_unit
             series[f"fixture.{name}"] = Series(fixture.error_size(column) * scale, unit)
+            excess = np.array([fixture.violation(e) for e in column.tolist()])
+            tally = beyond.setdefault(name, [0, 0, 0.0])
+            tally[0] += int(np.count_nonzero(excess > slack))
+            tally[1] += excess.size
+            tally[2] = max(tally[2], float(excess.max(initial=0.0)))
         series.update(task.metrics(log.robot_read(), kinematics))
         per_trial.append(series)
     status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)
@@ -68,6 +82,16 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
             "p99": _float(np.percentile(tick_us, 99)) if tick_us.size else None,
         },
         "status_counts": counts,
+        "beyond_tolerance": {
+            name: {
+                "ticks": ticks,
+                "of": total,
+                "max": largest * fixtures[name].error_unit[0],
+                "unit": fixtures[name].error_unit[1],
+            }
+            for name, (ticks, total, largest) in beyond.items()
+            if ticks
+        },
         # Ticks whose step is not the objective's own minimiser (a bound or the box binds, or
         # the solver ran), and ticks on which the Drake solver ran (vf_drake.program).
         "bound_active_share": _float(np.mean(bound_active)) if bound_active.size else None,
@@ -120,6 +144,18 @@ def FormatMetrics(metrics: dict) -> str:
     counts = metrics["status_counts"]
     lines.append(
         "holds: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")
+    )
+    beyond = metrics.get("beyond_tolerance", {})
+    lines.append(
+        "beyond tolerance: "
+        + (
+            ", ".join(
+                f"{name} on {b['ticks']} of {b['of']} ticks (by up to {_fmt(b['max'])} "
+                f"{b['unit']})"
+                for name, b in beyond.items()
+            )
+            or "none"
+        )
     )
     width = max((len(n) for g in ("errors", "values") for n in metrics[g]), default=10)
     header = f"{'metric':<{width}}  {'mean':>10}  {'std':>10}  {'max':>10}  unit"
