@@ -5,7 +5,8 @@ Layout::
     {"scenario", "trials", "ticks",
      "tick_time_us": {"median", "p99"},
      "status_counts": {REASON: count},             # every non-OK tick, by reason
-     "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit"}},  # fixtures not held
+     "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit",     # fixtures not held
+                                    "recovering_ticks", "recovered_from"}},
      "errors": {NAME: {"mean", "std", "max", "unit"}},
      "values": {NAME: {"mean", "std", "max", "unit"}},
      "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame"} or null,
@@ -17,11 +18,14 @@ error is included (mm or deg) as its size, :meth:`~vf_drake.fixtures.base.Fixtur
 (|error|; for a plane's half-space, the depth below it), with the task's own metrics. The tremor
 attenuation (dB, across trials; ``min`` is the worst trial) is from :mod:`vf_drake.tremor`.
 
-``beyond_tolerance`` lists the fixtures whose logged error left the fixture's tolerance
+``beyond_tolerance`` lists the fixtures whose logged error was outside the fixture's tolerance
 (:meth:`~vf_drake.fixtures.base.Fixture.violation`) by more than the solver's accepted slack
-(``safety.bound_tolerance``) on some tick: on how many ``ticks`` of how many (``of``), and by
-how much at most (``max``, mm or deg) — where the robot lagged its command, or a step's
-linearisation missed (a long control period), or a fixture started outside and recovered.
+(``safety.bound_tolerance``) on some tick. A fixture that takes over outside its tolerance (a
+phase's fixture, where the last phase left the tool) and approaches it is *recovering*: those
+ticks — at the start of each stretch the fixture is active, while its excess only shrinks —
+are counted apart (``recovering_ticks``, ``recovered_from``: the largest excess, mm or deg).
+The others are ``ticks`` of ``of``, and ``max`` their largest excess: where the robot lagged
+its command, or a step's linearisation missed (a long control period).
 """
 
 import math
@@ -43,24 +47,20 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
         fixtures = [f for p in task.phases() for f in p.fixtures]
     fixtures = {f.name: f for f in fixtures}
     per_trial: list[dict] = []
-    beyond = {}  # fixture name: [ticks beyond, ticks, the largest excess (SI)]
+    excesses = {}  # fixture name: [(excess beyond, excess recovering, ticks) of each trial]
     slack = scenario.safety.bound_tolerance
     for log in logs:
         series = {}
         for i, name in enumerate(log.meta.get("fixtures", [])):
-            column = log.fixture_errors[:, i]
-            column = column[np.isfinite(column)]
+            logged = log.fixture_errors[:, i]
+            column = logged[np.isfinite(logged)]
             fixture = fixtures.get(name)
             if fixture is None:  # a log of another task's fixture: its size in SI units
                 series[f"fixture.{name}"] = Series(np.abs(column), "m or rad")
                 continue
             scale, unit = fixture.error_unit
             series[f"fixture.{name}"] = Series(fixture.error_size(column) * scale, unit)
-            excess = np.array([fixture.violation(e) for e in column.tolist()])
-            tally = beyond.setdefault(name, [0, 0, 0.0])
-            tally[0] += int(np.count_nonzero(excess > slack))
-            tally[1] += excess.size
-            tally[2] = max(tally[2], float(excess.max(initial=0.0)))
+            excesses.setdefault(name, []).append((*_Excess(fixture, logged, slack), column.size))
         series.update(task.metrics(log.robot_read(), kinematics))
         per_trial.append(series)
     status = np.concatenate([log.status[:, 0] for log in logs]).astype(int)
@@ -82,16 +82,7 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
             "p99": _float(np.percentile(tick_us, 99)) if tick_us.size else None,
         },
         "status_counts": counts,
-        "beyond_tolerance": {
-            name: {
-                "ticks": ticks,
-                "of": total,
-                "max": largest * fixtures[name].error_unit[0],
-                "unit": fixtures[name].error_unit[1],
-            }
-            for name, (ticks, total, largest) in beyond.items()
-            if ticks
-        },
+        "beyond_tolerance": _BeyondTolerance(excesses, fixtures),
         # Ticks whose step is not the objective's own minimiser (a bound or the box binds, or
         # the solver ran), and ticks on which the Drake solver ran (vf_drake.program).
         "bound_active_share": _float(np.mean(bound_active)) if bound_active.size else None,
@@ -115,6 +106,48 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
     read = [log.robot_read() for log in logs]
     result.update(TremorAttenuation(read, task.command_frame(), kinematics))
     return result
+
+
+def _Excess(fixture, errors: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray]:
+    """The excesses (SI) beyond the fixture's tolerance of the logged ``errors`` (NaN while the
+    fixture is not active), split: (beyond, recovering) — recovering at the start of each
+    active stretch while the excess only shrinks (within ``slack``), beyond otherwise."""
+    beyond, recovering = [], []
+    starting, last = True, math.inf
+    for e in errors.tolist():
+        if not math.isfinite(e):  # the fixture's phase is not active: a new stretch next
+            starting, last = True, math.inf
+            continue
+        x = fixture.violation(e)
+        if x <= slack:
+            starting = False
+        elif starting and x <= last + slack:
+            recovering.append(x)
+            last = x
+        else:
+            starting = False
+            beyond.append(x)
+    return np.array(beyond), np.array(recovering)
+
+
+def _BeyondTolerance(excesses: dict, fixtures: dict) -> dict:
+    """The ``beyond_tolerance`` entry from each fixture's per-trial :func:`_Excess`."""
+    out = {}
+    for name, trials in excesses.items():
+        beyond = np.concatenate([t[0] for t in trials])
+        recovering = np.concatenate([t[1] for t in trials])
+        if not (beyond.size or recovering.size):
+            continue
+        scale, unit = fixtures[name].error_unit
+        out[name] = {
+            "ticks": int(beyond.size),
+            "of": int(sum(t[2] for t in trials)),
+            "max": float(beyond.max(initial=0.0)) * scale,
+            "unit": unit,
+            "recovering_ticks": int(recovering.size),
+            "recovered_from": float(recovering.max(initial=0.0)) * scale,
+        }
+    return out
 
 
 def FormatMetrics(metrics: dict) -> str:
@@ -146,17 +179,19 @@ def FormatMetrics(metrics: dict) -> str:
         "holds: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")
     )
     beyond = metrics.get("beyond_tolerance", {})
-    lines.append(
-        "beyond tolerance: "
-        + (
-            ", ".join(
-                f"{name} on {b['ticks']} of {b['of']} ticks (by up to {_fmt(b['max'])} "
-                f"{b['unit']})"
-                for name, b in beyond.items()
-            )
-            or "none"
-        )
-    )
+    left = [
+        f"{name} on {b['ticks']} of {b['of']} ticks (by up to {_fmt(b['max'])} {b['unit']})"
+        for name, b in beyond.items()
+        if b["ticks"]
+    ]
+    lines.append("beyond tolerance: " + (", ".join(left) or "none"))
+    recovered = [
+        f"{name} from {_fmt(b['recovered_from'])} {b['unit']} in {b['recovering_ticks']} ticks"
+        for name, b in beyond.items()
+        if b["recovering_ticks"]
+    ]
+    if recovered:
+        lines.append("taken over outside tolerance, then recovered: " + ", ".join(recovered))
     width = max((len(n) for g in ("errors", "values") for n in metrics[g]), default=10)
     header = f"{'metric':<{width}}  {'mean':>10}  {'std':>10}  {'max':>10}  unit"
     for group in ("errors", "values"):

@@ -1,0 +1,58 @@
+"""The metrics' own arithmetic: a fixture beyond its tolerance, or recovering into it."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vf_drake import StayOnPoint, TaskFrame
+from vf_drake.metrics import FormatMetrics, _BeyondTolerance, _Excess
+
+SLACK = 1e-6  # the solver's accepted slack (safety.bound_tolerance)
+POINT = StayOnPoint("point", TaskFrame("tip", "tool_tip"), [0.0, 0.0, 0.0], tolerance=1e-4)
+NAN = math.nan
+
+
+def test_a_fixture_that_takes_over_outside_and_approaches_is_recovering_not_beyond():
+    # Active from the second row, 0.5 mm off and closing in; then in; then pushed out, twice.
+    errors = np.array([NAN, 6e-4, 4e-4, 2e-4, 1e-4, 0.0, 3e-4, 2e-4, 0.0, NAN, 5e-4, 7e-4])
+    beyond, recovering = _Excess(POINT, errors, SLACK)
+    # The first stretch starts 0.5 mm out (excess 0.5 − 0.1 mm) and only shrinks: recovering.
+    # Once within, leaving again is beyond. A new stretch (after NaN: another phase) may
+    # recover again, but an excess that grows is beyond.
+    np.testing.assert_allclose(recovering, [5e-4, 3e-4, 1e-4, 4e-4])
+    np.testing.assert_allclose(beyond, [2e-4, 1e-4, 6e-4])
+
+
+def test_the_summary_names_what_left_and_what_recovered():
+    errors = np.array([6e-4, 2e-4, 0.0, 3e-4])
+    entry = _BeyondTolerance({"point": [(*_Excess(POINT, errors, SLACK), 4)]}, {"point": POINT})
+    assert entry == {
+        "point": {
+            "ticks": 1,
+            "of": 4,
+            "max": pytest.approx(0.2),
+            "unit": "mm",
+            "recovering_ticks": 2,
+            "recovered_from": pytest.approx(0.5),
+        }
+    }
+    metrics = {
+        "scenario": "s",
+        "trials": 1,
+        "ticks": 4,
+        "tick_time_us": {"median": 1.0, "p99": 2.0},
+        "status_counts": {},
+        "beyond_tolerance": entry,
+        "errors": {},
+        "values": {},
+    }
+    printed = FormatMetrics(metrics).splitlines()
+    assert "beyond tolerance: point on 1 of 4 ticks (by up to 0.2 mm)" in printed
+    assert "taken over outside tolerance, then recovered: point from 0.5 mm in 2 ticks" in printed
+
+
+def test_within_the_solvers_slack_is_within_tolerance():
+    beyond, recovering = _Excess(POINT, np.array([0.0, 1e-4 + 0.5 * SLACK, 0.0]), SLACK)
+    assert beyond.size == 0 and recovering.size == 0
+    assert _BeyondTolerance({"point": [(beyond, recovering, 3)]}, {"point": POINT}) == {}
