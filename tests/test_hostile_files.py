@@ -245,6 +245,15 @@ def test_a_symlink_out_of_the_package_is_refused(tmp_path, monkeypatch):
 
 BROKEN_SDF = "<sdf version='1.9'><model name='broken'><link name='a'></model>"
 NOT_A_MODEL = "this is not a robot\n"
+#: A one-joint URDF arm whose joint has no velocity limit (URDF makes it optional).
+NO_RATES_URDF = """<robot name="arm"><link name="base"/>
+<link name="l1"><inertial><mass value="1"/>
+<inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<link name="tool_flange"/>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+<origin xyz="0 0 0.3"/><limit lower="-1" upper="1" effort="1"/></joint>
+<joint name="flange" type="fixed"><parent link="l1"/><child link="tool_flange"/></joint>
+</robot>"""
 NO_FRAMES = (
     "<sdf version='1.9'><model name='blob'><link name='blob'><inertial><mass>1</mass>"
     "</inertial></link></model></sdf>"
@@ -350,6 +359,20 @@ REFUSED_ON_BUILD = [
         "field 'task.fixtures[0]': type must be 'StayOnPoint'",
     ),
     (
+        "robot_without_rate_limits",
+        {"arm.urdf": NO_RATES_URDF},
+        "robot: {model: arm.urdf}\n" + TASK,
+        "field 'robot': joint limits: every rate limit must be finite and > 0; not so for ['j1'] "
+        "(set one in the robot model, or in a scenario's robot.rate_limits)",
+    ),
+    (
+        "rate_limit_of_no_joint",
+        {},
+        "robot: {rate_limits: {elbow: 1.0}}\n" + TASK,
+        "field 'robot': joint limits: no joint 'elbow' to set a rate limit on; valid choices: "
+        "'stage_x'",
+    ),
+    (
         "approach_time_on_a_ball",
         {},
         TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
@@ -389,6 +412,16 @@ def test_a_static_phantom_without_a_pose_stays_where_its_file_puts_it(tmp_path):
     plant = model.plant
     X_WB = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), plant.GetBodyByName("top"))
     assert list(X_WB.translation()) == [0.3, 0.0, 0.0]
+
+
+def test_a_model_without_rate_limits_runs_with_the_scenarios(tmp_path):
+    path = _scene_files(
+        tmp_path,
+        {"arm.urdf": NO_RATES_URDF},
+        "robot: {model: arm.urdf, rate_limits: {j1: 0.5}}\n" + TASK,
+    )
+    controller = BuildSimulation(LoadScenario(path)).controller
+    assert list(controller.problem.joint_limits.rate) == [0.5]
 
 
 # ----------------------------------------------------------------------------------- the CLI

@@ -1,4 +1,4 @@
-"""The metrics' own arithmetic: a fixture beyond its tolerance, or recovering into it."""
+"""The metrics' own arithmetic: a fixture beyond its tolerance, or approaching it."""
 
 import math
 
@@ -34,7 +34,7 @@ def test_the_summary_names_what_left_and_what_recovered():
             "max": pytest.approx(0.2),
             "unit": "mm",
             "recovering_ticks": 2,
-            "recovered_from": pytest.approx(0.5),
+            "recovering_from": pytest.approx(0.5),
         }
     }
     metrics = {
@@ -49,7 +49,8 @@ def test_the_summary_names_what_left_and_what_recovered():
     }
     printed = FormatMetrics(metrics).splitlines()
     assert "beyond tolerance: point on 1 of 4 ticks (by up to 0.2 mm)" in printed
-    assert "taken over outside tolerance, then recovered: point from 0.5 mm in 2 ticks" in printed
+    approaching = "taken over outside tolerance, approaching it: point from 0.5 mm over 2 ticks"
+    assert approaching in printed
 
 
 def test_within_the_solvers_slack_is_within_tolerance():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from vf_drake import (
+    FixtureError,
     FixtureProgram,
     FollowInput,
     JointLimits,
@@ -131,6 +132,20 @@ def test_rate_limits_bound_every_step(arm, tip, tip_kinematics):
         V = np.random.default_rng(seed).normal(size=6) * [1.5, 1.5, 1.5, 0.05, 0.05, 0.05]
         dq = problem.Solve(Q0, V, H).report.dq
         assert np.all(np.abs(dq) <= rate * H * (1 + 1e-6) + 1e-12)
+
+
+def test_a_rate_limit_given_by_joint_name_replaces_the_models(arm, tip, tip_kinematics):
+    model = JointLimits.FromPlant(arm).rate
+    limits = JointLimits.FromPlant(arm, rates={"j3": 0.02}, rate_scale=0.5)
+    expected = model * 0.5
+    expected[2] = 0.01  # j3's own 0.02 rad/s, scaled like the rest
+    np.testing.assert_array_equal(limits.rate, expected)
+    problem = VirtualFixtureProblem(arm, [point_at_tip(tip, tip_kinematics)], joint_limits=limits)
+    for seed in range(5):
+        V = np.random.default_rng(seed).normal(size=6) * [1.5, 1.5, 1.5, 0.05, 0.05, 0.05]
+        assert abs(problem.Solve(Q0, V, H).report.dq[2]) <= 0.01 * H * (1 + 1e-6)
+    with pytest.raises(FixtureError, match=r"no joint 'j9' to set a rate limit on; valid choices"):
+        JointLimits.FromPlant(arm, rates={"j9": 1.0})
 
 
 def test_joint_outside_its_range_may_only_come_back(arm, tip, tip_kinematics):

@@ -30,6 +30,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
+from vf_drake.errors import FixtureError, ScenarioError
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
@@ -135,9 +136,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     phases = AddToPhases(task.phases(), clear)
 
     builder = DiagramBuilder()
-    limits = JointLimits.FromPlant(
-        plant, rate_scale=scenario.robot.rate_scale, regularization=scenario.robot.regularization
-    )
+    limits = ControlJointLimits(scenario, plant)
     controller = builder.AddNamedSystem(
         "controller",
         VirtualFixtureController(
@@ -285,6 +284,27 @@ def _AddViewedScene(builder, scenario, state_port):
     )
     to_pose.view_plant = view_plant  # keeps the plant alive as long as the diagram
     return scene_graph
+
+
+def ControlJointLimits(scenario, plant) -> JointLimits:
+    """The controller's joint limits for the scenario's robot: the model's, with the scenario's
+    ``robot.rate_limits``, ``rate_scale`` and ``regularization``.
+
+    Raises:
+        ScenarioError: naming the scenario's file, if a joint has no rate limit (the model
+            has none, nor ``rate_limits``) or ``rate_limits`` names no joint of the robot.
+    """
+    robot = scenario.robot
+    try:
+        return JointLimits.FromPlant(
+            plant,
+            rate_scale=robot.rate_scale,
+            regularization=robot.regularization,
+            rates=robot.rate_limits,
+        )
+    except FixtureError as e:
+        origin = getattr(scenario, "source_path", "")
+        raise ScenarioError(f"{origin}: field 'robot': {e}" if origin else str(e)) from None
 
 
 def AddSimulatedRobot(builder, scenario, command_port, n: int):

@@ -6,7 +6,7 @@ Layout::
      "tick_time_us": {"median", "p99"},
      "status_counts": {REASON: count},             # every non-OK tick, by reason
      "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit",     # fixtures not held
-                                    "recovering_ticks", "recovered_from"}},
+                                    "recovering_ticks", "recovering_from"}},
      "errors": {NAME: {"mean", "std", "max", "unit"}},
      "values": {NAME: {"mean", "std", "max", "unit"}},
      "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame"} or null,
@@ -23,7 +23,8 @@ attenuation (dB, across trials; ``min`` is the worst trial) is from :mod:`vf_dra
 (``safety.bound_tolerance``) on some tick. A fixture that takes over outside its tolerance (a
 phase's fixture, where the last phase left the tool) and approaches it is *recovering*: those
 ticks — at the start of each stretch the fixture is active, while its excess only shrinks —
-are counted apart (``recovering_ticks``, ``recovered_from``: the largest excess, mm or deg).
+are counted apart (``recovering_ticks``; ``recovering_from``, the largest excess, mm or deg),
+whether or not it gets within.
 The others are ``ticks`` of ``of``, and ``max`` their largest excess: where the robot lagged
 its command, or a step's linearisation missed (a long control period).
 """
@@ -145,7 +146,7 @@ def _BeyondTolerance(excesses: dict, fixtures: dict) -> dict:
             "max": float(beyond.max(initial=0.0)) * scale,
             "unit": unit,
             "recovering_ticks": int(recovering.size),
-            "recovered_from": float(recovering.max(initial=0.0)) * scale,
+            "recovering_from": float(recovering.max(initial=0.0)) * scale,
         }
     return out
 
@@ -186,12 +187,12 @@ def FormatMetrics(metrics: dict) -> str:
     ]
     lines.append("beyond tolerance: " + (", ".join(left) or "none"))
     recovered = [
-        f"{name} from {_fmt(b['recovered_from'])} {b['unit']} in {b['recovering_ticks']} ticks"
+        f"{name} from {_fmt(b['recovering_from'])} {b['unit']} over {b['recovering_ticks']} ticks"
         for name, b in beyond.items()
         if b["recovering_ticks"]
     ]
     if recovered:
-        lines.append("taken over outside tolerance, then recovered: " + ", ".join(recovered))
+        lines.append("taken over outside tolerance, approaching it: " + ", ".join(recovered))
     width = max((len(n) for g in ("errors", "values") for n in metrics[g]), default=10)
     header = f"{'metric':<{width}}  {'mean':>10}  {'std':>10}  {'max':>10}  unit"
     for group in ("errors", "values"):

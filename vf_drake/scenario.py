@@ -47,7 +47,9 @@ class RobotConfig:
         base_pose: X_WBase.
         initial_positions: Joint name → initial position (rad or m); others start at 0.
         flange_frame: The frame the tool is welded to.
-        rate_scale: Factor on the model's joint velocity limits (the rate limits of eq. 22.6).
+        rate_scale: Factor on the joint velocity limits (the rate limits of eq. 22.6).
+        rate_limits: Joint name → q̇_max (rad/s or m/s), in place of the model's own velocity
+            limit (for a model without them); ``rate_scale`` applies to these too.
         regularization: The W_q weight of every joint (§22.2.2; 1e-3 … 1e-9 in the paper).
     """
 
@@ -57,6 +59,7 @@ class RobotConfig:
     initial_positions: dict[str, float] = field(default_factory=dict)
     flange_frame: str = "tool_flange"
     rate_scale: float = 1.0
+    rate_limits: dict[str, float] = field(default_factory=dict)
     regularization: float = 1e-4
 
 
@@ -299,6 +302,8 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     positive(fail, "plant.resync_steps", scenario.plant.resync_steps, upper=1000.0)
     check_trials(fail, scenario.trials, scenario.seed)
     positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=10.0)
+    for joint, rate in scenario.robot.rate_limits.items():
+        positive(fail, f"robot.rate_limits.{joint}", rate, upper=1e3)
     non_negative(fail, "robot.regularization", scenario.robot.regularization, upper=1.0)
     non_negative(fail, "noise.encoder", scenario.noise.encoder, upper=0.01)
     for name, value in dataclasses.asdict(scenario.plant.pd).items():

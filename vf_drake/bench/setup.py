@@ -46,18 +46,14 @@ class BenchRobot:
 def LoadBenchRobot() -> BenchRobot:
     """Builds the Steady Hand of ``diagrams/virtual_rcm.yaml`` and its tool tip at q0."""
     from vf_drake.cli import DIAGRAMS_DIR
-    from vf_drake.diagram import MakeControlModel
+    from vf_drake.diagram import ControlJointLimits, MakeControlModel
     from vf_drake.scenario import LoadScenario
     from vf_drake.simulation import Kinematics
 
     scenario = LoadScenario(DIAGRAMS_DIR / BENCH_SCENARIO)
     model = MakeControlModel(scenario)
     frame = model.task_frames[BENCH_FRAME]
-    limits = JointLimits.FromPlant(
-        model.plant,
-        rate_scale=scenario.robot.rate_scale,
-        regularization=scenario.robot.regularization,
-    )
+    limits = ControlJointLimits(scenario, model.plant)
     p_WF0 = Kinematics(model.plant)(frame, model.q0).p_WF.copy()
     return BenchRobot(model.plant, model.q0.copy(), frame, limits, p_WF0)
 
