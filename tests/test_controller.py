@@ -130,6 +130,34 @@ def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
     assert 0 < np.max(np.abs(q_cmd - (Q0 + 0.01))) < 0.01
 
 
+def test_the_first_report_of_each_hold_is_kept_with_its_time(arm, line):
+    c = _controller(arm, line)
+    context = _fixed(c, Q0, PUSH, valid=1.0)
+    simulator = Simulator(c, context)
+    simulator.AdvanceTo(2.5 * H)  # ticks at 0, h, 2h: moving
+    assert c.first_reports(context) == []
+    c.GetInputPort("user_input_valid").FixValue(context, [0.0])
+    simulator.AdvanceTo(4.5 * H)  # held at 3h and 4h: only the first is kept
+    c.GetInputPort("user_input_valid").FixValue(context, [1.0])
+    c.GetInputPort("user_input").FixValue(context, [math.nan] * 6)
+    simulator.AdvanceTo(5.5 * H)
+    assert c.first_reports(context) == [
+        {
+            "reason": "input_invalid",
+            "t": pytest.approx(3 * H),
+            "fixtures": [],
+            "message": "the user input is invalid or stale",
+        },
+        {
+            "reason": "non_finite",
+            "t": pytest.approx(5 * H),
+            "fixtures": [],
+            "message": "the user input is not finite",
+        },
+    ]
+    assert c.first_reports(c.CreateDefaultContext()) == []  # each run (context) its own
+
+
 def _closed_loop(arm, line, user, duration):
     """The controller driving a kinematic robot (a zero-order hold of its own command)."""
     builder = DiagramBuilder()

@@ -310,6 +310,13 @@ def test_input_spikes_hold_for_their_ticks_only(tmp_path, monkeypatch):
     assert _ticks_with(log, Status.INPUT_OUT_OF_RANGE) == [101, 151, 152, 153, 301]
     assert _ticks_with(log, Status.NON_FINITE) == [201, 251, 252]
     assert metrics["status_counts"] == {"input_out_of_range": 5, "non_finite": 3}
+    # Why it held, at each reason's first tick (the log rows _ticks_with counts).
+    first = metrics["first_reports"]
+    assert list(first) == ["input_out_of_range", "non_finite"]
+    assert first["input_out_of_range"]["t"] == pytest.approx(log.t[101])
+    assert first["input_out_of_range"]["message"].startswith("the user input asks for 5 m/s")
+    assert first["non_finite"]["t"] == pytest.approx(log.t[201])
+    assert first["non_finite"]["message"] == "the user input is not finite"
     for tick in (101, 151, 152, 153, 201, 251, 252, 301):
         np.testing.assert_array_equal(_step(log, tick), 0.0)
         assert np.any(_step(log, tick + 1) != 0) or tick + 1 in (152, 153, 252)

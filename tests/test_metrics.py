@@ -1,12 +1,14 @@
-"""The metrics' own arithmetic: a fixture beyond its tolerance, or approaching it."""
+"""The metrics' own arithmetic: why a run held, and a fixture beyond its tolerance or
+approaching it."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from vf_drake import StayOnPoint, TaskFrame
-from vf_drake.metrics import FormatMetrics, _BeyondTolerance, _Excess
+from vf_drake.metrics import FormatMetrics, _BeyondTolerance, _Excess, _FirstReports
 
 SLACK = 1e-6  # the solver's accepted slack (safety.bound_tolerance)
 POINT = StayOnPoint("point", TaskFrame("tip", "tool_tip"), [0.0, 0.0, 0.0], tolerance=1e-4)
@@ -51,6 +53,46 @@ def test_the_summary_names_what_left_and_what_recovered():
     assert "beyond tolerance: point on 1 of 4 ticks (by up to 0.2 mm)" in printed
     approaching = "taken over outside tolerance, approaching it: point from 0.5 mm over 2 ticks"
     assert approaching in printed
+
+
+def test_the_summary_says_why_it_held_from_the_first_trial_that_did():
+    logs = [
+        SimpleNamespace(meta={"seed": 3, "first_reports": []}),
+        SimpleNamespace(
+            meta={
+                "seed": 4,
+                "first_reports": [
+                    {"reason": "infeasible", "t": 0.25, "fixtures": ["far"], "message": "no step"}
+                ],
+            }
+        ),
+        SimpleNamespace(
+            meta={
+                "seed": 5,
+                "first_reports": [
+                    {"reason": "infeasible", "t": 0.01, "fixtures": ["near"], "message": "later"}
+                ],
+            }
+        ),
+        SimpleNamespace(meta={"seed": 6}),  # a log written before first reports were kept
+    ]
+    first = _FirstReports(logs)
+    assert first == {
+        "infeasible": {"t": 0.25, "seed": 4, "fixtures": ["far"], "message": "no step"}
+    }
+    metrics = {
+        "scenario": "s",
+        "trials": 4,
+        "ticks": 4,
+        "tick_time_us": {"median": 1.0, "p99": 2.0},
+        "status_counts": {"infeasible": 9},
+        "first_reports": first,
+        "errors": {},
+        "values": {},
+    }
+    printed = FormatMetrics(metrics).splitlines()
+    assert printed[2] == "holds: infeasible 9"
+    assert printed[3] == "  first infeasible at 0.25 s (seed 4): no step"
 
 
 def test_within_the_solvers_slack_is_within_tolerance():

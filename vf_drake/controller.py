@@ -10,7 +10,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from vf_drake.checks import finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.problem import VirtualFixtureProblem
-from vf_drake.safety import Status, TickReport
+from vf_drake.safety import FirstReports, Status, TickReport
 
 #: Entries of the ``status`` output port, in order.
 STATUS_FIELDS = (
@@ -184,6 +184,7 @@ class VirtualFixtureController(LeafSystem):
         self._report_state = self.DeclareAbstractState(
             AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
         )
+        self._first_reports_state = self.DeclareAbstractState(AbstractValue.Make(FirstReports()))
 
         self.DeclareVectorOutputPort(
             "joint_state_command",
@@ -299,6 +300,11 @@ class VirtualFixtureController(LeafSystem):
         if result.goal_errors.size:  # else the goals state is a placeholder no port reads
             discrete.get_mutable_vector(self._goals_state).SetFromVector(result.goal_errors)
         state.get_mutable_abstract_state(self._report_state).set_value(report)
+        if report.status is not Status.OK:
+            first = state.get_abstract_state(self._first_reports_state).get_value()
+            if report.status not in first:
+                first = first.With(report.status, now, report)
+                state.get_mutable_abstract_state(self._first_reports_state).set_value(first)
         status[0] = float(report.status)
         status[1] = report.residual
         status[3] = report.solve_time_us
@@ -399,6 +405,11 @@ class VirtualFixtureController(LeafSystem):
     def fixture_names(self) -> list[str]:
         """Names of the entries of the ``fixture_errors`` port, in order."""
         return self.problem.fixture_names()
+
+    def first_reports(self, context) -> list[dict]:
+        """The first report of each status other than OK in ``context``'s run so far, in the
+        order they came: ``[{"reason", "t" (s), "fixtures", "message"}]`` — why it held."""
+        return context.get_abstract_state(self._first_reports_state).get_value().AsDicts()
 
 
 def _flag(port, context, *, default: bool) -> bool:

@@ -5,6 +5,7 @@ Layout::
     {"scenario", "trials", "ticks",
      "tick_time_us": {"median", "p99"},
      "status_counts": {REASON: count},             # every non-OK tick, by reason
+     "first_reports": {REASON: {"t", "seed", "fixtures", "message"}},  # why: its first tick
      "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit",     # fixtures not held
                                     "recovering_ticks", "recovering_from"}},
      "errors": {NAME: {"mean", "std", "max", "unit"}},
@@ -17,6 +18,10 @@ five trials so), and ``max`` is the largest value over all ticks of all trials. 
 error is included (mm or deg) as its size, :meth:`~vf_drake.fixtures.base.Fixture.error_size`
 (|error|; for a plane's half-space, the depth below it), with the task's own metrics. The tremor
 attenuation (dB, across trials; ``min`` is the worst trial) is from :mod:`vf_drake.tremor`.
+
+``first_reports`` gives, for each reason in ``status_counts``, its first tick (``t`` in s, in
+the first trial it came in, by ``seed``), the fixtures involved and the controller's message
+(e.g. which bounds conflict).
 
 ``beyond_tolerance`` lists the fixtures whose logged error was outside the fixture's tolerance
 (:meth:`~vf_drake.fixtures.base.Fixture.violation`) by more than the solver's accepted slack
@@ -83,6 +88,7 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
             "p99": _float(np.percentile(tick_us, 99)) if tick_us.size else None,
         },
         "status_counts": counts,
+        "first_reports": _FirstReports(logs),
         "beyond_tolerance": _BeyondTolerance(excesses, fixtures),
         # Ticks whose step is not the objective's own minimiser (a bound or the box binds, or
         # the solver ran), and ticks on which the Drake solver ran (vf_drake.program).
@@ -107,6 +113,21 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
     read = [log.robot_read() for log in logs]
     result.update(TremorAttenuation(read, task.command_frame(), kinematics))
     return result
+
+
+def _FirstReports(logs) -> dict:
+    """Each reason's first report (``first_reports``), from the trials' logs in order."""
+    out = {}
+    for log in logs:
+        for entry in log.meta.get("first_reports", []):  # absent from older logs
+            if entry["reason"] not in out:
+                out[entry["reason"]] = {
+                    "t": entry["t"],
+                    "seed": log.meta.get("seed"),
+                    "fixtures": entry["fixtures"],
+                    "message": entry["message"],
+                }
+    return out
 
 
 def _Excess(fixture, errors: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray]:
@@ -179,6 +200,9 @@ def FormatMetrics(metrics: dict) -> str:
     lines.append(
         "holds: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")
     )
+    for reason, first in metrics.get("first_reports", {}).items():
+        why = f": {first['message']}" if first["message"] else ""
+        lines.append(f"  first {reason} at {first['t']:.4g} s (seed {first['seed']}){why}")
     beyond = metrics.get("beyond_tolerance", {})
     left = [
         f"{name} on {b['ticks']} of {b['of']} ticks (by up to {_fmt(b['max'])} {b['unit']})"

@@ -149,3 +149,38 @@ class TickReport:
     @property
     def moves(self) -> bool:
         return self.status.moves
+
+
+class FirstReports:
+    """The first report of each status other than OK in a run, and when it came (immutable).
+
+    What a summary of a run needs to say *why* it held, not only how often: the reason's first
+    tick, the fixtures involved and the message (e.g. which bounds conflict).
+
+    Attributes:
+        entries: ``((status, t (s), report), ...)``, in the order the statuses first came.
+    """
+
+    __slots__ = ("_seen", "entries")
+
+    def __init__(self, entries: tuple = ()):
+        self.entries = tuple(entries)
+        self._seen = frozenset(status for status, _, _ in self.entries)
+
+    def __contains__(self, status: Status) -> bool:
+        return status in self._seen
+
+    def With(self, status: Status, t: float, report: TickReport) -> "FirstReports":
+        """These reports and ``report``, the first of ``status``, at time t (s)."""
+        return FirstReports((*self.entries, (status, float(t), report)))
+
+    def AsDicts(self) -> list[dict]:
+        """``[{"reason", "t", "fixtures", "message"}]``, for a log's metadata (JSON)."""
+        return [
+            {"reason": s.reason, "t": t, "fixtures": list(r.fixtures), "message": r.message}
+            for s, t, r in self.entries
+        ]
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state by deepcopy each tick; an immutable record can be shared.
+        return self

@@ -262,16 +262,19 @@ def _ExtractLog(sim, context, scenario, seed) -> TrialLog:
     }
     for name in ("input_valid", "phase"):
         values[name] = values[name][:, 0] if values[name].ndim == 2 else values[name]
+    controller = sim.controller
     meta = {
         "scenario": scenario.name,
         "seed": seed,
         "control_period": scenario.control_period,
         "plant_mode": scenario.plant.mode,
-        "fixtures": sim.controller.fixture_names(),
+        "fixtures": controller.fixture_names(),
         # Each fixture error's display unit ("mm" from m, "deg" from rad), for plots of the log.
-        "fixture_units": [f.error_unit[1] for f in sim.controller.problem.fixtures],
+        "fixture_units": [f.error_unit[1] for f in controller.problem.fixtures],
         "joints": joint_names(sim.model.plant),
         "phases": [p.name for p in sim.task.phases()],
+        # Why it held: the first report of each status other than OK (reason, t, message).
+        "first_reports": controller.first_reports(controller.GetMyContextFromRoot(context)),
     }
     return TrialLog(**{name: np.asarray(values[name]) for name in ARRAYS}, meta=meta)
 
