@@ -147,7 +147,7 @@ class _Robot:
         return bool(np.any(self.a_G != self.b_G))
 
 
-class _Candidates:
+class _CandidateBatch:
     """One robot geometry's polytope candidates (``index``) as a batch, and the distance they
     were all at least at from the segment [a0, b0] when it was last measured.
 
@@ -269,7 +269,7 @@ class ClearanceQuery:
             }
         self.radii = np.array([r.radius for r in self.robot])
         self._near = None  # (A, B, reach, candidates) of the broadphase's last answer
-        self._batches = {}  # robot geometry j: its polytope candidates' _Candidates entry
+        self._batches = {}  # robot geometry j: its polytope candidates' _CandidateBatch
         self._robot_values = {r.gid.get_value() for r in self.robot}
         self._forbidden_values = {
             f.get_value() for f in self.fixed_ids + [m[0] for m in self.moving]
@@ -503,13 +503,13 @@ class ClearanceQuery:
                 fixed.append(index)
         return np.array(fixed, dtype=int), moving
 
-    def _Batch(self, j, index) -> "_Candidates":
+    def _Batch(self, j, index) -> "_CandidateBatch":
         """Robot geometry j's polytope candidates at ``index``, batched — its last entry again
         while they are the same (the broadphase keeps them for many ticks)."""
         cached = self._batches.get(j)
         if cached is not None and np.array_equal(cached.index, index):
             return cached
-        self._batches[j] = entry = _Candidates(index, self.polytopes.Take(self.slot[index]))
+        self._batches[j] = entry = _CandidateBatch(index, self.polytopes.Take(self.slot[index]))
         return entry
 
     def _Exact(self, j, R, p, a, b, fixed, max_distance, blocks) -> list:
