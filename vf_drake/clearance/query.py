@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, HalfSpace, Mesh, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
 
 from vf_drake.clearance.capsule_distance import (
     ClosestSegmentSegment,
@@ -140,6 +141,12 @@ class _Robot:
     radius: float
     exact: bool
     body_object: object = None
+    X_BG: RigidTransform = None  # R_BG, p_BG as one transform, composed in C++ each tick
+    ends_G: np.ndarray = None  # [a_G b_G; 1 1], (4, 2): X_WG's [R | p] @ ends_G = [a_W b_W]
+
+    def __post_init__(self):
+        self.X_BG = RigidTransform(RotationMatrix(self.R_BG), self.p_BG)
+        self.ends_G = np.vstack((np.column_stack((self.a_G, self.b_G)), np.ones((1, 2))))
 
     @property
     def segment(self) -> bool:
@@ -348,11 +355,10 @@ class ClearanceQuery:
         found = []  # SceneGraph's, as ClearancePair
         poses = []
         for r in self.robot:
-            X_WB = self.plant.EvalBodyPoseInWorld(plant_context, r.body_object).GetAsMatrix34()
-            R_WB = X_WB[:, :3]
-            poses.append(np.column_stack((R_WB @ r.R_BG, R_WB @ r.p_BG + X_WB[:, 3])))
-        A = np.array([X[:, :3] @ r.a_G + X[:, 3] for r, X in zip(self.robot, poses)])
-        B = np.array([X[:, :3] @ r.b_G + X[:, 3] for r, X in zip(self.robot, poses)])
+            X_WB = self.plant.EvalBodyPoseInWorld(plant_context, r.body_object)
+            poses.append((X_WB @ r.X_BG).GetAsMatrix34())
+        ends = np.array([X @ r.ends_G for r, X in zip(self.robot, poses)])  # (R, 3, 2)
+        A, B = ends[:, :, 0], ends[:, :, 1]
         if not math.isfinite(float(A.sum() + B.sum())):
             # Never into SceneGraph: FCL's tree can crash on non-finite poses.
             raise FixtureError("the robot's pose is not finite (its joint positions?)")
