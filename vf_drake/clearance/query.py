@@ -32,7 +32,7 @@ The pair query ignores collision filters; pairs the model filters are skipped on
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, HalfSpace, Mesh, Sphere
@@ -141,8 +141,10 @@ class _Robot:
     radius: float
     exact: bool
     body_object: object = None
-    X_BG: RigidTransform = None  # R_BG, p_BG as one transform, composed in C++ each tick
-    ends_G: np.ndarray = None  # [a_G b_G; 1 1], (4, 2): X_WG's [R | p] @ ends_G = [a_W b_W]
+    # R_BG, p_BG as one transform (composed with X_WB in C++ each tick), and the capsule's
+    # ends [a_G b_G; 1 1], (4, 2), so that X_WG's [R | p] @ ends_G = [a_W b_W].
+    X_BG: RigidTransform = field(init=False)
+    ends_G: np.ndarray = field(init=False)
 
     def __post_init__(self):
         self.X_BG = RigidTransform(RotationMatrix(self.R_BG), self.p_BG)
