@@ -82,7 +82,8 @@ class VirtualFixtureController(LeafSystem):
         goal_errors: The active phase's goal errors (m or rad), size G (padded with 0), from
             the last tick or the initialization.
         status_report: The last :class:`~vf_drake.safety.TickReport` (abstract), with the
-            reason and the fixtures involved.
+            reason and the fixtures involved. The first report of each status other than OK
+            is kept too, with its time: :meth:`first_reports` says why a run held.
 
     A hold latches the measured position at its first tick and commands it until a tick may
     move again; a hold on a non-finite or jumping reading (``STATE_JUMP``: a joint read moving
