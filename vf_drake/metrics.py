@@ -28,10 +28,10 @@ the first trial it came in, by ``seed``), the fixtures involved and the controll
 (``safety.bound_tolerance``) on some tick. A fixture that takes over outside its tolerance (a
 phase's fixture, where the last phase left the tool) and approaches it is *recovering*: those
 ticks — at the start of each stretch the fixture is active, while its excess only shrinks —
-are counted apart (``recovering_ticks``; ``recovering_from``, the largest excess, mm or deg),
-whether or not it gets within.
-The others are ``ticks`` of ``of``, and ``max`` their largest excess: where the robot lagged
-its command, or a step's linearisation missed (a long control period).
+are counted apart, whether or not it gets within (``recovering_ticks``; ``recovering_from``,
+the largest excess, mm or deg; the summary prints them as "approaching"). The others are
+``ticks`` of ``of``, and ``max`` their largest excess: where the robot lagged its command, or
+a step's linearisation missed (a long control period).
 """
 
 import math
