@@ -254,9 +254,7 @@ class VirtualFixtureProblem:
             finite_positive(period, "the period", "s")
         if not math.isfinite(float(q.sum())):
             return self._Held(Status.NON_FINITE, "the measured joint positions are not finite")
-        context = self._context
-        self.plant.SetPositions(context, q)
-        kinematics = {name: ev.Calc(context) for name, ev in self._phase_evaluators[phase]}
+        kinematics = self._kinematics(q, phase)
         V_user = np.asarray(V_user, dtype=float)
         if V_user.shape != (6,):
             raise FixtureError(f"V_user must be [ω; v], shape (6,); got {V_user.shape}")
@@ -291,11 +289,15 @@ class VirtualFixtureProblem:
         q = checked_positions(q, self._n)
         if not (0 <= phase < len(self.phases) and math.isfinite(float(q.sum()))):
             return self._no_errors.copy(), np.full_like(self._no_goals, math.nan)
-        self.plant.SetPositions(self._context, q)
-        kinematics = {name: ev.Calc(self._context) for name, ev in self._phase_evaluators[phase]}
+        kinematics = self._kinematics(q, phase)
         # A fixture's error is a function of the kinematics alone, whatever the input and period.
         rows = self._rows(phase, kinematics, self._zero6, False, 1.0)
         return self._errors(phase, rows, kinematics)
+
+    def _kinematics(self, q, phase) -> dict:
+        """Each of ``phase``'s task frames' :class:`FrameKinematics` at q, by name."""
+        self.plant.SetPositions(self._context, q)
+        return {name: ev.Calc(self._context) for name, ev in self._phase_evaluators[phase]}
 
     def _rows(self, phase, kinematics, V, turning: bool, period) -> list:
         """Each fixture of ``phase``'s :class:`FixtureRows`, for the command frame's twist V."""

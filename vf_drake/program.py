@@ -48,7 +48,7 @@ from scipy.linalg.lapack import dposv
 
 from vf_drake.active_set import EqualityStep, SphereStep
 from vf_drake.errors import FixtureError, SolverError, format_choices
-from vf_drake.fixtures.base import Fixture, FixtureRows, kept_gap
+from vf_drake.fixtures.base import Fixture, FixtureRows, damped_limits, kept_gap
 from vf_drake.fixtures.joint_limits import JointLimits
 from vf_drake.geometry import norm3
 from vf_drake.polyhedra import facets_for
@@ -580,11 +580,7 @@ class FixtureProgram:
                 lo_rows, hi_rows = np.minimum(lo_rows, d), np.maximum(hi_rows, d)
             keep = kept_gap(fixture.approach_time, period)
             if keep:  # a damped approach for the rows inside, row by row
-                inside = (d >= lo) & (d <= hi)
-                if math.isfinite(lo):
-                    lo_rows = np.where(inside, lo + keep * (d - lo), lo_rows)
-                if math.isfinite(hi):
-                    hi_rows = np.where(inside, hi - keep * (hi - d), hi_rows)
+                lo_rows, hi_rows = damped_limits(lo, hi, d, keep, lo_rows, hi_rows)
             return (lo_rows, hi_rows), (RATCHET_FRACTION * tol if recovering else tol)
         radius = fixture.tolerance * scale
         if kind == "cone":
