@@ -18,6 +18,7 @@ from vf_drake.bench.setup import BALL_TOLERANCE
 from vf_drake.bench.solve import CONSTRAINT_COUNTS, PAPER_MS, PAPER_SPHERES, SOLVERS
 from vf_drake.bench.ticks import _PlantAlone
 from vf_drake.cli import DIAGRAMS_DIR, main
+from vf_drake.pacing import PACINGS
 from vf_drake.polyhedra import circumradius, sphere_facets, spread_sphere_facets
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
@@ -108,15 +109,17 @@ def test_ticks_cover_every_scenario(bench):
 def test_the_tick_over_lcm_is_measured_against_a_driver_in_another_process(bench):
     loops = bench[1]["lcm_loop"]
     assert set(loops) == set(LCM_LOOP_SCENARIOS)
-    for name, r in loops.items():
-        assert "error" not in r, f"{name}: {r.get('error')}"
-        _timed(r)
-        assert 0 < r["ticks"] <= r["ticks_run"] and r["simulated_s"] == pytest.approx(0.3)
-        # One command a period, sent or withheld (a loaded machine may hold every tick).
-        assert r["published"] + r["withheld"] >= r["ticks_run"] - 1
-        assert 0 <= r["holds"] <= r["ticks_run"]
-    assert loops["virtual_rcm"]["values"]["cone_revolutions"] >= 0
-    assert "(b) over LCM" in bench[2]
+    for name, pacings in loops.items():
+        assert tuple(pacings) == PACINGS  # each scenario once spinning, once sleeping
+        for pacing, r in pacings.items():
+            assert "error" not in r, f"{name} ({pacing}): {r.get('error')}"
+            _timed(r)
+            assert 0 < r["ticks"] <= r["ticks_run"] and r["simulated_s"] == pytest.approx(0.3)
+            # One command a period, sent or withheld (a loaded machine may hold every tick).
+            assert r["published"] + r["withheld"] >= r["ticks_run"] - 1
+            assert 0 <= r["holds"] <= r["ticks_run"]
+            assert r["values"]["cone_revolutions"] >= 0
+    assert "(b) over LCM" in bench[2] and "virtual_rcm (sleep)" in bench[2]
 
 
 def test_a_kinematic_robot_has_no_plant_step_to_time():

@@ -24,6 +24,7 @@ from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
 from vf_drake.lcm_bus import lcm_url
+from vf_drake.pacing import PACINGS
 from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
@@ -143,6 +144,9 @@ class PlantConfig:
             :class:`~vf_drake.controller.VirtualFixtureController`.
         resync_steps: With ``step_from: command``, how far (in rate-limited steps of each
             joint) the reading may trail the command before the step restarts from it.
+        pacing: How the run keeps real time (lcm mode): ``"spin"`` busy-waits for each tick
+            (:class:`~vf_drake.pacing.SpinPacer`: fewer late ticks, one core kept busy) and
+            ``"sleep"`` sleeps between them (Drake's ``set_target_realtime_rate``).
     """
 
     mode: str = "kinematic"
@@ -156,6 +160,7 @@ class PlantConfig:
     first_state_timeout: float = 5.0
     step_from: str = ""
     resync_steps: float = 3.0
+    pacing: str = "spin"
 
     def step_start(self) -> str:
         """``step_from``, its default resolved by the mode."""
@@ -300,6 +305,7 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
 
         choice(fail, "plant.step_from", scenario.plant.step_from, STEP_FROM)
     positive(fail, "plant.resync_steps", scenario.plant.resync_steps, upper=1000.0)
+    choice(fail, "plant.pacing", scenario.plant.pacing, PACINGS)
     check_trials(fail, scenario.trials, scenario.seed)
     positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=10.0)
     for joint, rate in scenario.robot.rate_limits.items():

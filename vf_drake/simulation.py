@@ -23,6 +23,7 @@ from vf_drake.errors import ScenarioError
 from vf_drake.kinematics import TaskFrameEvaluator, checked_positions, joint_names
 from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
+from vf_drake.pacing import SpinPacer
 from vf_drake.scenario import check_trials
 
 #: Simulated seconds between progress updates (and chances to stop cleanly).
@@ -88,7 +89,8 @@ def RunScenario(
         progress: Show a progress bar; by default when stderr is a terminal and the run is
             longer than a few seconds of simulated time.
         realtime_rate: Pace the simulation (1.0 = real time) for watching; 0 = as fast as
-            possible. Always 1.0 with a real robot (plant mode ``lcm``).
+            possible. Always 1.0 with a real robot (plant mode ``lcm``), paced as
+            ``plant.pacing`` says (:mod:`vf_drake.pacing`).
         jobs: Trials simulated at once, each in its own process (``spawn``ed), for runs of
             several trials; the logs are those of a serial run. Ignored (serial) with
             ``meshcat``, ``record`` or ``realtime_rate``. Tick times measured while trials share
@@ -212,6 +214,8 @@ def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> Trial
     sim.controller.SetInitialCommand(sim.controller.GetMyMutableContextFromRoot(context), q0)
     simulator = Simulator(diagram, context)
     simulator.set_target_realtime_rate(realtime_rate)
+    if sim.hardware is not None and scenario.plant.pacing == "spin":
+        simulator = SpinPacer(simulator, scenario.control_period, realtime_rate)
     recording = meshcat is not None and record and sim.visualizer is not None
     if recording:
         sim.visualizer.StartRecording()

@@ -17,7 +17,7 @@ repetitions and short runs (for the tests). The JSON layout::
 
     {"solve_table": [{"constraints", "representation", "solver", "median_us", "p99_us", ...}],
      "ticks": {SCENARIO: {"median_us", "p99_us", "real_time_factor", ...}},
-     "lcm_loop": {SCENARIO: {"median_us", "p99_us", "holds", "published", ...}},
+     "lcm_loop": {SCENARIO: {PACING: {"median_us", "p99_us", "holds", "published", ...}}},
      "peers": {NAME: {"median_us", "ratio", "compared_with", "max_violation", ...}},
      "ours": {...}, "ours_polyhedral": {...}, "ours_free": {...}, "targets": {...},
      "machine": {...}}

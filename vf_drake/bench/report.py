@@ -218,18 +218,21 @@ def _FormatLcmLoop(loops: dict) -> str:
     lines = [
         "(b) over LCM: the same tick with the robot in another process (vf-drake robot-driver, "
         "the dynamic plant),\n    UDP multicast between them, both at real time; holds = "
-        "ticks held (a stale state, say):"
+        "ticks held (a stale state, say);\n    the controller waits for each tick spinning or "
+        "sleeping (plant.pacing):"
     ]
-    for name, r in loops.items():
-        if "error" in r:
-            lines.append(f"  {name:<26} skipped: {r['error']}")
-            continue
-        values = ", ".join(f"{k} {v:.3g}" for k, v in r["values"].items())
-        lines.append(
-            f"  {name:<26} median {_fmt(r['median_us'])} µs, p99 {_fmt(r['p99_us'])} µs over "
-            f"{r['ticks']} ticks; holds {r['holds']}; commands sent {r['published']}, withheld "
-            f"{r['withheld']}" + (f"; {values}" if values else "")
-        )
+    for name, pacings in loops.items():
+        for pacing, r in pacings.items():
+            label = f"{name} ({pacing})"
+            if "error" in r:
+                lines.append(f"  {label:<26} skipped: {r['error']}")
+                continue
+            values = ", ".join(f"{k} {v:.3g}" for k, v in r["values"].items())
+            lines.append(
+                f"  {label:<26} median {_fmt(r['median_us'])} µs, p99 {_fmt(r['p99_us'])} µs "
+                f"over {r['ticks']} ticks; holds {r['holds']}; commands sent {r['published']}, "
+                f"withheld {r['withheld']}" + (f"; {values}" if values else "")
+            )
     if not loops:
         lines.append("  (none measured)")
     return "\n".join(lines)
