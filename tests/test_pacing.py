@@ -9,7 +9,7 @@ from pydrake.systems.framework import LeafSystem
 
 import vf_drake.simulation
 from vf_drake.errors import ScenarioError
-from vf_drake.pacing import PACINGS, SpinPacer
+from vf_drake.pacing import PACINGS, POLL_PERIOD, SpinPacer
 
 from scenario_tasks import checked_scenario, line_on_lcm
 
@@ -17,15 +17,15 @@ H = 1e-3
 
 
 class Ticker(LeafSystem):
-    """Notes the wall clock at each of its periodic updates (period H); ``stall_at`` (s of
-    simulated time) stalls the loop once for ``stall`` s of wall time."""
+    """Notes the wall clock at each of its periodic updates; ``stall_at`` (s of simulated
+    time) stalls the loop once for ``stall`` s of wall time."""
 
-    def __init__(self, stall_at=None, stall=0.0):
+    def __init__(self, stall_at=None, stall=0.0, period=H):
         super().__init__()
         self.walls, self.times = [], []
         self._stall_at, self._stall = stall_at, stall
         self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(H, 0.0, self._Tick)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Tick)
 
     def _Tick(self, context, discrete_state):
         t = context.get_time()
@@ -37,11 +37,11 @@ class Ticker(LeafSystem):
                 pass
 
 
-def paced(ticker, duration, rate=1.0):
+def paced(ticker, duration, rate=1.0, period=H):
     """Runs ``ticker`` for ``duration`` s under a SpinPacer; returns the wall clock just after
     ``Initialize`` (the pacer's own start is a little before it)."""
     simulator = Simulator(ticker)
-    pacer = SpinPacer(simulator, H, rate)
+    pacer = SpinPacer(simulator, period, rate)
     pacer.Initialize()
     start = time.perf_counter()
     pacer.AdvanceTo(duration)
@@ -96,6 +96,27 @@ def test_advance_stops_exactly_at_the_final_time_off_the_grid():
     assert simulator.get_context().get_time() == pytest.approx(0.012, abs=1e-15)
     # Ticks 0 … 11 ms; the update at 12 ms is taken by the next step, as in Drake's AdvanceTo.
     assert len(ticker.times) == 12
+
+
+@pytest.mark.parametrize("period", [0.04, 0.15, 0.0025, 2e-4])
+def test_a_long_period_is_split_into_stops_at_most_a_millisecond_apart(period):
+    """Each stop handles the LCM, so the state a tick reads is at most 1 ms old; the ticks
+    themselves are stops, at Drake's own n·h."""
+    pacer = SpinPacer(Simulator(Ticker()), period)
+    stops, t = [], 0.0
+    while t < 0.5:
+        t = pacer.NextStop(t)
+        stops.append(t)
+    assert np.all(np.diff(stops) > 0) and np.max(np.diff(stops)) <= POLL_PERIOD * (1 + 1e-9)
+    ticks = [n * period for n in range(1, int(0.5 / period + 1e-9) + 1)]
+    assert set(ticks) <= set(stops)
+
+
+def test_ticks_of_a_long_period_wait_for_their_time():
+    ticker = Ticker(period=0.01)
+    start = paced(ticker, 0.05, period=0.01)
+    t, wall = np.array(ticker.times), np.array(ticker.walls) - start
+    assert list(t) == [n * 0.01 for n in range(5)] and np.all(wall >= t - 1e-4)
 
 
 @pytest.mark.parametrize("step, rate", [(0.0, 1.0), (H, float("nan")), (H, -1.0), ("1", 1.0)])
