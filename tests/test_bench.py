@@ -16,7 +16,7 @@ from vf_drake.bench.lcm_loop import LCM_LOOP_SCENARIOS
 from vf_drake.bench.peers import PEER_FACETS
 from vf_drake.bench.setup import BALL_TOLERANCE
 from vf_drake.bench.solve import CONSTRAINT_COUNTS, PAPER_MS, PAPER_SPHERES, SOLVERS
-from vf_drake.bench.ticks import _PlantAlone
+from vf_drake.bench.ticks import _Mixed, _PlantAlone
 from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.pacing import PACINGS
 from vf_drake.polyhedra import circumradius, sphere_facets, spread_sphere_facets
@@ -104,6 +104,9 @@ def test_ticks_cover_every_scenario(bench):
         assert t["plant_mode"] == "dynamic"
         assert t["plant_step_us"] > 0 and t["plant_real_time_factor"] > 0
         assert t["plant_step_us"] * t["plant_real_time_factor"] == pytest.approx(1e3)
+        # And the two replayed together, one plant step after each tick.
+        assert t["mixed_tick_us"] > 0 and t["mixed_plant_step_us"] > 0
+    assert "alone → mixed" in bench[2]
 
 
 def test_the_tick_over_lcm_is_measured_against_a_driver_in_another_process(bench):
@@ -126,9 +129,12 @@ def test_a_kinematic_robot_has_no_plant_step_to_time():
     scenario = LoadScenario(DIAGRAMS_DIR / "virtual_rcm.yaml", duration=0.05)
     scenario.plant.mode = "kinematic"
     run = RunScenario(scenario, trials=1, progress=False)
-    assert _PlantAlone(scenario, run.logs[0]) == {}
+    keep = run.logs[0].status[:, 2] > 0
+    assert _PlantAlone(scenario, run.logs[0]) == {} and _Mixed(run, scenario, keep) == {}
     scenario.plant.mode = "dynamic"  # the same log drives the dynamic plant
     assert _PlantAlone(scenario, run.logs[0])["plant_step_us"] > 0
+    mixed = _Mixed(run, scenario, keep)
+    assert mixed["mixed_tick_us"] > 0 and mixed["mixed_plant_step_us"] > 0
 
 
 def test_peers_ratio_and_violation(bench):

@@ -211,6 +211,18 @@ def _FormatTicks(ticks: dict) -> str:
             f"{100 * t['controller_share']:>4.0f}% {_fmt(t.get('plant_step_us')):>9} "
             f"{_fmt(t.get('plant_real_time_factor')):>8}  {heavy_text}"
         )
+    mixed = {name: t for name, t in ticks.items() if "mixed_tick_us" in t}
+    if mixed:
+        lines.append(
+            "  each logged tick replayed with one step of the plant alone after it (the two "
+            "evict each other's caches), medians,\n  alone → mixed:"
+        )
+    for name, t in mixed.items():
+        lines.append(
+            f"  {name:<28} tick {_fmt(t['back_to_back_median_us']):>4} → "
+            f"{_fmt(t['mixed_tick_us']):>4} µs, plant ms {_fmt(t['plant_step_us']):>4} → "
+            f"{_fmt(t['mixed_plant_step_us']):>4} µs"
+        )
     return "\n".join(lines)
 
 

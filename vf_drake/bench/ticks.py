@@ -17,6 +17,8 @@ real-time factor a free controller and surgeon would leave.
 through the controller's problem one after another, with nothing in between: the tick's cost
 with warm caches. Inside the simulation the plant's step runs between ticks and evicts them, so
 the in-loop tick (``median_us``, the figure the targets use) costs about twice as much.
+``mixed_tick_us`` and ``mixed_plant_step_us`` replay the ticks with one step of the plant
+alone after each: what the two cost each other, without the rest of the diagram.
 """
 
 import time
@@ -26,6 +28,9 @@ import numpy as np
 
 from vf_drake.bench.setup import PERIOD, TimingStats
 from vf_drake.errors import VfDrakeError
+
+#: Ticks replayed with the plant's steps between them (``mixed_tick_us``): enough for a median.
+MIXED_TICKS = 3000
 
 
 def ScenarioPaths(directory) -> list:
@@ -52,7 +57,8 @@ def MeasureScenarioTicks(
         progress: Called with one line per scenario.
 
     Returns:
-        ``{name: {"median_us", "p99_us", "back_to_back_median_us", "real_time_factor",
+        ``{name: {"median_us", "p99_us", "back_to_back_median_us", "mixed_tick_us",
+        "mixed_plant_step_us", "real_time_factor",
         "simulated_s", "wall_s",
         "ticks", "solve_median_us", "bound_active_share", "solver_call_share", "controller_share",
         "plant_mode", "holds",
@@ -140,12 +146,64 @@ def _TickStats(run, scenario, warmup_ticks: int, build_and_run_wall: float) -> d
         "phases": phases,
         "back_to_back_median_us": _ReplayBackToBack(run, keep),
         **_PlantAlone(scenario, log),
+        **_Mixed(run, scenario, keep),
     }
 
 
 def _PlantAlone(scenario, log) -> dict:
     """``{"plant_step_us", "plant_real_time_factor"}`` of the dynamic plant alone, driven by
     the logged set-point; ``{}`` for a kinematic robot (a feedthrough: no plant to step)."""
+    alone = _PlantAloneSimulator(scenario, log)
+    if alone is None:
+        return {}
+    simulator, t, _ = alone
+    start = time.perf_counter()
+    simulator.AdvanceTo(t[-1])
+    wall = time.perf_counter() - start
+    return {
+        "plant_step_us": wall / (t[-1] - t[0]) * 1e3,  # µs of wall time per simulated ms
+        "plant_real_time_factor": (t[-1] - t[0]) / wall,
+    }
+
+
+def _Mixed(run, scenario, keep) -> dict:
+    """``{"mixed_tick_us", "mixed_plant_step_us"}``: the medians of the logged ticks ``keep``
+    (the first :data:`MIXED_TICKS`) replayed with one step of the plant alone after each —
+    what the plant and the controller cost each other, without the rest of the diagram;
+    ``{}`` for a kinematic robot."""
+    log = run.logs[0]
+    alone = _PlantAloneSimulator(scenario, log)
+    if alone is None:
+        return {}
+    simulator, t, first = alone
+    problem, period = (
+        run.simulations[0].controller.problem,
+        run.simulations[0].controller.control_period,
+    )
+    ticks, steps = [], []
+    for i in range(1, len(t)):
+        k = first[i - 1]
+        timed = bool(keep[k])
+        if timed:
+            start = time.perf_counter()
+            _Replay(problem, log, k, period)
+            ticks.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        simulator.AdvanceTo(t[i])
+        if timed:
+            steps.append(time.perf_counter() - start)
+        if len(ticks) >= MIXED_TICKS:
+            break
+    return {
+        "mixed_tick_us": TimingStats(np.array(ticks) * 1e6)["median_us"],
+        "mixed_plant_step_us": TimingStats(np.array(steps) * 1e6)["median_us"],
+    }
+
+
+def _PlantAloneSimulator(scenario, log):
+    """(an initialised Simulator of the dynamic plant alone, driven by the logged set-point;
+    the logged times without repeats; the log row of each) — None for a kinematic robot or a
+    log too short."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
@@ -154,10 +212,10 @@ def _PlantAlone(scenario, log) -> dict:
     from vf_drake.diagram import AddSimulatedRobot
 
     if scenario.plant.mode != "dynamic":
-        return {}
+        return None
     t, first = np.unique(log.t, return_index=True)  # the first tick may be logged twice
     if len(t) < 2:
-        return {}
+        return None
     q_cmd = log.q_cmd[first]
     setpoint = np.hstack((q_cmd, np.gradient(q_cmd, t, axis=0)))
     builder = DiagramBuilder()
@@ -168,30 +226,28 @@ def _PlantAlone(scenario, log) -> dict:
         plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), log.q[0]
     )
     simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(t[-1])
-    wall = time.perf_counter() - start
-    return {
-        "plant_step_us": wall / (t[-1] - t[0]) * 1e3,  # µs of wall time per simulated ms
-        "plant_real_time_factor": (t[-1] - t[0]) / wall,
-    }
+    return simulator, t, first
+
+
+def _Replay(problem, log, k: int, period: float) -> None:
+    """The logged tick ``k`` through the controller's problem (measured q, user input,
+    validity, phase)."""
+    problem.Solve(
+        log.q[k],
+        log.user_input[k],
+        period,
+        phase=int(log.phase[k]),
+        input_valid=bool(log.input_valid[k]),
+    )
 
 
 def _ReplayBackToBack(run, keep) -> float:
     """The median time (µs) of the logged ticks ``keep`` replayed through the controller's
     problem back to back, in order (curve searches and the solver backoff carry over)."""
     controller = run.simulations[0].controller
-    problem, period = controller.problem, controller.control_period
-    log = run.logs[0]
     times = []
     for k in np.flatnonzero(keep):
         start = time.perf_counter()
-        problem.Solve(
-            log.q[k],
-            log.user_input[k],
-            period,
-            phase=int(log.phase[k]),
-            input_valid=bool(log.input_valid[k]),
-        )
+        _Replay(controller.problem, run.logs[0], k, controller.control_period)
         times.append((time.perf_counter() - start) * 1e6)
     return TimingStats(times)["median_us"]
