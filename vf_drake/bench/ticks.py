@@ -176,17 +176,14 @@ def _Mixed(run, scenario, keep) -> dict:
     if alone is None:
         return {}
     simulator, t, first = alone
-    problem, period = (
-        run.simulations[0].controller.problem,
-        run.simulations[0].controller.control_period,
-    )
+    controller = run.simulations[0].controller
     ticks, steps = [], []
     for i in range(1, len(t)):
         k = first[i - 1]
         timed = bool(keep[k])
         if timed:
             start = time.perf_counter()
-            _Replay(problem, log, k, period)
+            _Replay(controller.problem, log, k, controller.control_period)
             ticks.append(time.perf_counter() - start)
         start = time.perf_counter()
         simulator.AdvanceTo(t[i])
