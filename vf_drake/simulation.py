@@ -213,9 +213,10 @@ def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> Trial
         sim.sim_plant.SetPositions(sim.sim_plant.GetMyMutableContextFromRoot(context), q0)
     sim.controller.SetInitialCommand(sim.controller.GetMyMutableContextFromRoot(context), q0)
     simulator = Simulator(diagram, context)
-    simulator.set_target_realtime_rate(realtime_rate)
     if sim.hardware is not None and scenario.plant.pacing == "spin":
         simulator = SpinPacer(simulator, scenario.control_period, realtime_rate)
+    else:
+        simulator.set_target_realtime_rate(realtime_rate)
     recording = meshcat is not None and record and sim.visualizer is not None
     if recording:
         sim.visualizer.StartRecording()
