@@ -583,12 +583,24 @@ def test_non_finite_or_absurd_robot_states_hold(mixed):
 
 STEP_EXAMPLES = 3000
 
+#: Clarabel held to its feasibility and optimality far beyond the controller's defaults.
+TIGHT_CLARABEL = {
+    "tol_gap_abs": 1e-12,
+    "tol_gap_rel": 1e-12,
+    "tol_feas": 1e-12,
+    "tol_ktratio": 1e-10,
+    "iterative_refinement_enable": True,
+}
+
 
 def test_a_step_found_without_the_solver_is_the_solvers_optimum(mixed):
     """Where the objective's minimiser or the active-set step answers, the solver agrees.
 
     Both are exact optima of the convex program (KKT); Clarabel's answer is the optimum to its
-    tolerances, so the step found without it is never worse, beyond those tolerances.
+    tolerances, so the step found without it is never worse, beyond those tolerances. They are
+    tightened for the reference: at the controller's own, Clarabel may leave a bound by ~1e-9
+    (within ``bound_tolerance``) and so score lower than the exact optimum (a ratcheted cone at
+    h = 0.1 ms: 5.9e-10 outside it, an objective 7.7e-5 lower).
     """
     counts = Counter()
 
@@ -606,6 +618,7 @@ def test_a_step_found_without_the_solver_is_the_solvers_optimum(mixed):
             joint_limits=mixed.limits,
             command_frame=mixed.frames["tip"],
             unconstrained_first=False,
+            solver_options=TIGHT_CLARABEL,
         )
         reference = solved.Solve(q, V, h, relax=relax, input_valid=valid).report
         counts["active set" if report.bound_active else "unconstrained"] += 1
