@@ -122,11 +122,15 @@ def test_the_active_phase_is_named_in_meshcat():
     assert meshcat.GetButtonNames() == ["phase 1/5: align_tip"]
 
 
-def test_the_simulated_plant_has_no_contact_geometry_on_the_phantoms():
+@pytest.mark.parametrize("self_contact", [False, True])
+def test_the_simulated_plant_takes_no_contact_with_the_phantoms(self_contact):
     """Contact with the phantoms is not simulated: their pieces keep their illustration but not
-    their proximity role in the simulated plant, whose robot keeps its own; the controller's
-    model keeps the phantom's collision geometry for the clearance queries."""
-    sim = BuildSimulation(_scenario("sinus_path"))
+    their proximity role in the simulated plant; the robot and the tool keep theirs only with
+    ``plant.self_contact``. The controller's model keeps all its collision geometry for the
+    clearance queries."""
+    scenario = _scenario("sinus_path")
+    scenario.plant.self_contact = self_contact
+    sim = BuildSimulation(scenario)
 
     def count(plant, scene_graph, body, role):
         """How many geometries of ``body`` have ``role`` in ``scene_graph``."""
@@ -136,9 +140,12 @@ def test_the_simulated_plant_has_no_contact_geometry_on_the_phantoms():
     simulated = (sim.sim_plant, sim.diagram.GetSubsystemByName("scene_graph"))
     assert count(*simulated, "sinus_passage", Role.kIllustration) > 0
     assert count(*simulated, "sinus_passage", Role.kProximity) == 0
-    assert count(*simulated, "tool", Role.kProximity) > 0
+    for body in ("tool", "stage_x_link"):
+        assert count(*simulated, body, Role.kIllustration) > 0
+        assert (count(*simulated, body, Role.kProximity) > 0) == self_contact
     model = (sim.model.plant, sim.model.scene_graph)
     assert count(*model, "sinus_passage", Role.kProximity) > 0
+    assert count(*model, "tool", Role.kProximity) > 0
 
 
 #: The scripted hand pushes the tip down at 20 mm/s onto a plane 3 mm below it (the tip starts

@@ -1,4 +1,4 @@
-"""The small systems around the simulated robot: the servo feedforward."""
+"""The small systems around the simulated robot: the kinematic robot, the servo feedforward."""
 
 import numpy as np
 import pytest
@@ -8,9 +8,24 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vf_drake.cli import DIAGRAMS_DIR
-from vf_drake.robot_systems import AddServoFeedforward
+from vf_drake.robot_systems import AddServoFeedforward, KinematicRobot
 from vf_drake.scenario import LoadScenario
 from vf_drake.scene import AddScene
+
+
+def test_the_kinematic_robot_passes_its_command_through_with_named_ports():
+    command = np.arange(6.0) - 2.5
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(command))
+    robot = builder.AddSystem(KinematicRobot(3))
+    builder.Connect(source.get_output_port(), robot.GetInputPort("joint_state_command"))
+    diagram = builder.Build()
+    state = robot.GetOutputPort("state")
+    assert robot.get_input_port().size() == state.size() == 6
+    assert robot.HasDirectFeedthrough(0, 0)
+    np.testing.assert_array_equal(
+        state.Eval(robot.GetMyContextFromRoot(diagram.CreateDefaultContext())), command
+    )
 
 
 def _damping(plant) -> np.ndarray:

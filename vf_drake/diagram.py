@@ -330,7 +330,7 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.plant.time_step)
     plant.set_name("plant")
     scene = AddScene(plant, scenario, scene_graph=scene_graph)
-    _RemovePhantomContact(plant, scene_graph, scene)
+    _RemoveSimulatedContact(plant, scene_graph, scene, scenario.plant.self_contact)
     gains = scenario.plant.pd
     for index in plant.GetJointActuatorIndices(scene.robot):
         actuator = plant.get_joint_actuator(index)
@@ -353,16 +353,21 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
     return plant.get_state_output_port(), scene_graph, plant
 
 
-def _RemovePhantomContact(plant, scene_graph, scene):
-    """Virtual fixtures shape motion; contact with the phantoms is not simulated.
+def _RemoveSimulatedContact(plant, scene_graph, scene, self_contact: bool):
+    """Virtual fixtures shape motion; contact with the phantoms is not simulated, and contact
+    among the robot's and tool's own geometry only with ``self_contact``.
 
-    The phantoms' collision geometry loses its proximity role in the simulated plant's
-    SceneGraph (it keeps its illustration): filtered out instead, SceneGraph would still move
-    and sort it every step — 35 µs a step for the sinus phantom's 87 pieces, a third of the
-    plant's own step. The controller's model keeps its own copy for the clearance queries.
+    The geometry loses its proximity role in the simulated plant's SceneGraph (it keeps its
+    illustration): filtered out instead, SceneGraph would still move and sort it every step —
+    35 µs a step for the sinus phantom's 87 pieces, a third of the plant's own step, and 12–18
+    µs for the Steady Hand's and its tools' 34–51 pieces. The controller's model keeps its own
+    copy for the clearance queries.
     """
     source = plant.get_source_id()
-    for instance in scene.phantoms.values():
+    instances = list(scene.phantoms.values())
+    if not self_contact:
+        instances += [scene.robot] + ([] if scene.tool is None else [scene.tool])
+    for instance in instances:
         for index in plant.GetBodyIndices(instance):
             for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
                 scene_graph.RemoveRole(source, geometry, Role.kProximity)

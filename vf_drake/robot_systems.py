@@ -4,11 +4,11 @@ import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.multibody.tree import JointIndex
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.primitives import Adder, MatrixGain, RandomSource
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder, MatrixGain, PassThrough, RandomSource
 
 
-class KinematicRobot(LeafSystem):
+class KinematicRobot(Diagram):
     """A robot that follows its joint command exactly: state out = command in.
 
     .. pydrake_system::
@@ -23,16 +23,18 @@ class KinematicRobot(LeafSystem):
     direct feedthrough. Connect it to a controller whose outputs come from its state (as
     :class:`~vf_drake.controller.VirtualFixtureController`'s do), and set the controller's
     initial command to q0.
+
+    A Diagram of Drake's ``PassThrough``, so no Python runs for it in the loop (a Python
+    LeafSystem copying the port cost ~12 µs an evaluation, twice a tick).
     """
 
     def __init__(self, num_positions: int):
         super().__init__()
-        size = 2 * num_positions
-        self._command = self.DeclareVectorInputPort("joint_state_command", size)
-        self.DeclareVectorOutputPort("state", size, self._CalcState)
-
-    def _CalcState(self, context, output: BasicVector):
-        output.SetFromVector(self._command.Eval(context))
+        builder = DiagramBuilder()
+        through = builder.AddNamedSystem("pass_through", PassThrough(2 * num_positions))
+        builder.ExportInput(through.get_input_port(), "joint_state_command")
+        builder.ExportOutput(through.get_output_port(), "state")
+        builder.BuildInto(self)
 
 
 def AddServoFeedforward(
