@@ -128,7 +128,14 @@ def test_unwritable_outputs_are_refused_before_the_run(tmp_path, capsys):
 
 def test_missing_scenario_is_a_clear_error(capsys):
     assert main(["simulate", "no_such_scenario"]) == 2
-    assert "no_such_scenario: no such scenario file" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no_such_scenario: no such scenario file, nor a shipped scenario" in err
+    assert "`vf-drake list` shows them" in err
+    # A typo names the shipped scenarios it is close to, for every command that takes one.
+    assert main(["simulate", "virtual-rcm"]) == 2
+    assert "did you mean 'virtual_rcm'" in capsys.readouterr().err
+    assert main(["robot-driver", "sutring"]) == 2
+    assert "did you mean 'suturing'" in capsys.readouterr().err
 
 
 def test_log_of_a_run_has_every_tick_in_order(tmp_path):

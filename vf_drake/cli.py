@@ -5,6 +5,7 @@ line and exit with status 2; they never print a traceback.
 """
 
 import argparse
+import difflib
 import json
 import os
 import signal
@@ -134,14 +135,22 @@ def _positive_int(text: str) -> int:
 
 
 def ScenarioPath(name: str) -> Path:
-    """A scenario file from a path or a shipped scenario's name (``virtual_rcm``)."""
+    """A scenario file from a path or a shipped scenario's name (``virtual_rcm``).
+
+    Raises:
+        ScenarioError: Neither exists; the message names the shipped scenarios closest to
+            ``name`` (a typo such as ``virtual-rcm``).
+    """
     path = Path(name)
     if path.is_file():
         return path
     shipped = DIAGRAMS_DIR / (name if name.endswith(".yaml") else f"{name}.yaml")
     if shipped.is_file():
         return shipped
-    return path
+    names = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
+    close = difflib.get_close_matches(path.stem.replace("-", "_"), names, n=3, cutoff=0.6)
+    hint = f"did you mean {format_choices(close)}?" if close else "`vf-drake list` shows them"
+    raise ScenarioError(f"{name}: no such scenario file, nor a shipped scenario; {hint}")
 
 
 def _simulate(args) -> int:
