@@ -359,9 +359,10 @@ def _RemoveSimulatedContact(plant, scene_graph, scene, self_contact: bool):
 
     The geometry loses its proximity role in the simulated plant's SceneGraph (it keeps its
     illustration): filtered out instead, SceneGraph would still move and sort it every step —
-    35 µs a step for the sinus phantom's 87 pieces, a third of the plant's own step, and 12–18
-    µs for the Steady Hand's and its tools' 34–51 pieces. The controller's model keeps its own
-    copy for the clearance queries.
+    35 µs a step for the sinus phantom's 87 pieces, a third of the plant's own step, and up to
+    18 µs for a robot's and its tool's own (2.5 µs for the serial arm's 13 pieces, 11–18 µs for
+    the Steady Hand's 34–51). The controller's model keeps its own copy for the clearance
+    queries.
     """
     source = plant.get_source_id()
     instances = list(scene.phantoms.values())

@@ -24,8 +24,8 @@ class KinematicRobot(Diagram):
     :class:`~vf_drake.controller.VirtualFixtureController`'s do), and set the controller's
     initial command to q0.
 
-    A Diagram of Drake's ``PassThrough``, so no Python runs for it in the loop (a Python
-    LeafSystem copying the port cost ~12 µs an evaluation, twice a tick).
+    A Diagram of Drake's ``PassThrough``, so no Python runs for it in the loop (the Python
+    LeafSystem it replaces cost ~3 µs an evaluation, twice a tick).
     """
 
     def __init__(self, num_positions: int):

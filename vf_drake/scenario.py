@@ -134,7 +134,7 @@ class PlantConfig:
         self_contact: Simulate contact among the robot's and the tool's own links (dynamic
             mode; the phantoms never take contact: the fixtures keep the tool clear). Off by
             default: no shipped scenario's links come near each other, and their collision
-            geometry would cost SceneGraph 12–18 µs of each 83–98 µs step.
+            geometry would cost SceneGraph up to 18 µs of each 83–102 µs step.
         lcm_url: The LCM URL (lcm mode); empty for Drake's default (UDP multicast).
         state_channel, command_channel: The robot's channels (lcm mode).
         state_timeout: A state older than this is stale (s, lcm mode); 0 for three control
