@@ -145,6 +145,20 @@ REFUSED_ON_LOAD = [
     ("python_name", "name: !!python/name:os.system\n", "not valid YAML"),
     ("python_new", "name: !!python/object/new:os.system [echo pwned]\n", "not valid YAML"),
     ("unknown_tag", "task: !Exec {cmd: ls}\n", "field 'task': unknown type tag '!Exec'"),
+    # A scalar for a variant, which Drake's loader passes to the first type's constructor.
+    (
+        "task_number",
+        TIP + "task: 3\n",
+        "field 'task': expected a mapping, of type '!FixtureListTask'",
+    ),
+    ("task_string", TIP + "task: foo\n", "field 'task': expected a mapping, of type"),
+    ("task_list", TIP + "task: [1]\n", "field 'task': expected a mapping, of type"),
+    # A number YAML 1.1 reads as a string (Drake's loader parses it) hides no later misfit.
+    (
+        "exponent_then_bad",
+        "plant: {pd: {revolute_kp: 2.0e5}}\nduration: long\n",
+        "field 'duration': expected a number; got 'long'",
+    ),
     # Model references that escape their package or name no file.
     ("escape_dots", "robot: {model: 'package://vf_drake/../../etc/passwd'}\n", "escapes its"),
     ("escape_absolute", "robot: {model: 'package://vf_drake//etc/passwd'}\n", "escapes its"),

@@ -60,6 +60,7 @@ def test_values_are_yaml_typed_as_in_a_file(setting, read, expected):
         ("task.aproach_time=1", "field 'task.aproach_time': unknown field of SinusPathTask"),
         ("bogus=1", "field 'bogus': unknown field of Scenario; valid choices: 'name',"),
         ("plant.mode=", "field 'plant.mode': expected a string; got None"),
+        ("task=3", "field 'task': expected a mapping, of type '!FixtureListTask', "),
     ],
 )
 def test_a_bad_setting_is_a_one_line_error_naming_it(setting, message):

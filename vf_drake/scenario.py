@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_load_typed
 
 from vf_drake.checks import choice, integer, non_negative, positive, vector
 from vf_drake.clearance.config import KeepClearConfig
@@ -271,13 +270,9 @@ def LoadScenario(path, **overrides) -> Scenario:
 
 def LoadScenarioText(text: str, *, origin: str = "<string>") -> Scenario:
     """Parses scenario YAML text (no checks beyond the schema); see :func:`LoadScenario`."""
-    from vf_drake.yaml_errors import explain_yaml_error
+    from vf_drake.yaml_errors import load_typed
 
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=text)
-    except Exception as e:  # the typed loader raises RuntimeError, ValueError, YAMLError, ...
-        raise ScenarioError(f"{origin}: {explain_yaml_error(e, text, Scenario)}") from None
-    return scenario
+    return load_typed(text, Scenario, where=origin)
 
 
 def check_trials(fail, trials, seed) -> None:

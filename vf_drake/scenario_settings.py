@@ -32,10 +32,8 @@ def ApplySetting(scenario, setting: str):
         ScenarioError: The setting is malformed, names no field, or its value does not fit the
             field; the message quotes the setting and names the field.
     """
-    from pydrake.common.yaml import yaml_load_typed
-
     from vf_drake.scenario import Scenario
-    from vf_drake.yaml_errors import explain_yaml_error
+    from vf_drake.yaml_errors import load_typed
 
     name, equals, value = setting.partition("=")
     name = name.strip()
@@ -45,11 +43,7 @@ def ApplySetting(scenario, setting: str):
             "(e.g. duration=2 or task.approach_time=0.01)"
         )
     text = _Nested(scenario, name.split("."), value.strip() or "null")
-    try:
-        return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
-    except Exception as e:  # the typed loader raises RuntimeError, ValueError, YAMLError, ...
-        why = explain_yaml_error(e, text, Scenario)
-        raise ScenarioError(f"--set {setting!r}: {why}") from None
+    return load_typed(text, Scenario, where=f"--set {setting!r}", defaults=scenario)
 
 
 def _Nested(scenario, parts: list[str], value: str) -> str:

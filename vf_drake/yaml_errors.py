@@ -1,8 +1,13 @@
-"""Turn a failure of Drake's typed YAML loader into a one-line message naming the field.
+"""Drake's typed YAML loader, with a one-line message naming the field of any value that does
+not fit.
 
 ``yaml_load_typed`` reports some errors without the field ("could not convert string to float:
-'abc'"). When it fails, the raw YAML is read again with PyYAML's safe loader (unknown ``!Tags``
-become mappings) and walked alongside the schema to find the first value that does not fit.
+'abc'"), and takes one kind of misfit silently: a scalar where a variant of dataclasses is due
+(a scenario's ``task: 3``) goes to the first type's constructor (``FixtureListTask(fixtures=3)``),
+to fail later with a traceback. So the raw YAML is also read with PyYAML's safe loader (unknown
+``!Tags`` become mappings) and walked alongside the schema, with Drake's own conversions (a
+number from a string such as ``2.0e5``, which YAML 1.1 leaves a string), to find the first value
+that does not fit.
 """
 
 import dataclasses
@@ -13,7 +18,7 @@ import typing
 
 import yaml
 
-from vf_drake.errors import format_choices
+from vf_drake.errors import ScenarioError, format_choices
 
 
 class _TaggedLoader(yaml.SafeLoader):
@@ -31,6 +36,32 @@ def _tagged(loader, suffix, node):
 
 
 _TaggedLoader.add_multi_constructor("!", _tagged)
+
+
+def load_typed(text: str, schema, *, where: str, defaults=None):
+    """``yaml_load_typed(schema=schema, data=text, defaults=defaults)``, checked.
+
+    Args:
+        text: The YAML text.
+        schema: The dataclass to load.
+        where: What the text is, to begin a message with (a file's path, ``--set '...'``).
+        defaults: The object to load onto, or None for the schema's defaults.
+
+    Raises:
+        ScenarioError: ``"WHERE: field 'a.b': <what is wrong>"``, where the loader fails or a
+            value does not fit the schema.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    try:
+        loaded = yaml_load_typed(schema=schema, data=text, defaults=defaults)
+    except Exception as e:  # the typed loader raises RuntimeError, ValueError, YAMLError, ...
+        raise ScenarioError(f"{where}: {explain_yaml_error(e, text, schema)}") from None
+    # The loader took it; a misfit it promoted silently (a scalar for the task) is found here.
+    misfit = _find_problem(yaml.load(text, Loader=_TaggedLoader), schema, "")
+    if misfit:
+        raise ScenarioError(f"{where}: {misfit}")
+    return loaded
 
 
 def explain_yaml_error(error: Exception, text: str, schema) -> str:
@@ -90,7 +121,12 @@ def _find_problem(value, schema, path: str) -> str | None:
         if len(options) == 1:
             return _find_problem(value, options[0], path)
         by_name = {o.__name__: o for o in options}
-        tag = value.get("!") if isinstance(value, dict) else None
+        if not isinstance(value, dict):
+            return (
+                f"field '{label}': expected a mapping, of type "
+                f"{format_choices('!' + n for n in by_name)}; got {_show(value)}"
+            )
+        tag = value.get("!")
         if tag is None:
             return _find_problem(value, options[0], path)
         if tag not in by_name:
@@ -136,11 +172,11 @@ def _find_problem(value, schema, path: str) -> str | None:
             return f"field '{label}': expected true or false; got {_show(value)}"
         return None
     if schema is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not _converts(value, int):
             return f"field '{label}': expected an integer; got {_show(value)}"
         return None
     if schema is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not _converts(value, float):
             return f"field '{label}': expected a number; got {_show(value)}"
         return None
     if schema is str:
@@ -148,6 +184,22 @@ def _find_problem(value, schema, path: str) -> str | None:
             return f"field '{label}': expected a string; got {_show(value)}"
         return None
     return None  # a Drake schema type (e.g. Transform): its own message stands
+
+
+def _converts(value, number: type) -> bool:
+    """Whether Drake's loader takes ``value`` for a field of type ``number`` (int or float): a
+    number (a float for an int only if it is integral), or a string Python parses as one."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, str):
+        try:
+            number(value)
+        except ValueError:
+            return False
+        return True
+    if isinstance(value, float) and number is int:
+        return value.is_integer()
+    return isinstance(value, (int, float))
 
 
 def _show(value) -> str:
