@@ -306,6 +306,12 @@ def test_fixture_parameters_are_validated(tip):
         StayOnPoint("p", tip, [0, 0, 0], representation="cubes")
     with pytest.raises(FixtureError, match=r"point_W must be 3 finite numbers"):
         StayOnPoint("p", tip, [0, np.nan, 0])
+    with pytest.raises(
+        FixtureError, match=r"point_W must be 3 finite numbers of magnitude ≤ 1e\+06"
+    ):
+        StayAbovePlane("floor", tip, [0, 1e308, 0], [0, 0, 1])  # finite, but its norm overflows
+    with pytest.raises(FixtureError, match=r"point_W must be 3 finite numbers .*; got abc"):
+        StayOnPoint("p", tip, "abc")
     with pytest.raises(FixtureError, match=r"angle must be in \(0, π\)"):
         RotateAroundLine("c", tip, [0, 0, 1], angle=0.0)
     with pytest.raises(FixtureError, match="direction_W must be a finite, non-zero vector"):

@@ -134,6 +134,42 @@ REFUSED_ON_LOAD = [
     ("joint_inf", "robot: {initial_positions: {stage_x: .inf}}\n", "initial_positions.stage_x"),
     ("sample_period_zero", "input: {force: {sample_period: 0}}\n", "'input.force.sample_period'"),
     ("surgeon_speed_nan", "surgeon: {speed: .nan}\n", "field 'surgeon.speed'"),
+    (
+        "axis_huge",
+        "task_frames: [{name: t, frame: tool_tip, axis: [0, 0, 1.0e308]}]\n",
+        "field 'task_frames[0].axis': must be 3 finite numbers of magnitude ≤ 1e+06",
+    ),
+    # Poses: a finite but absurd number, NaN, a random distribution, another base frame.
+    (
+        "base_pose_huge",
+        "robot: {base_pose: {translation: [0, 0, 1.0e308]}}\n",
+        "field 'robot.base_pose.translation': must be 3 finite numbers of magnitude ≤ 1e+06",
+    ),
+    (
+        "phantom_rotation_nan",
+        "phantoms: {skin: {pose: {rotation: !Rpy {deg: [.nan, 0, 0]}}}}\n",
+        "field 'phantoms.skin.pose.rotation.deg': must be 3 finite numbers",
+    ),
+    (
+        "phantom_axis_zero",
+        "phantoms: {skin: {pose: {rotation: !AngleAxis {angle_deg: 5, axis: [0, 0, 0]}}}}\n",
+        "field 'phantoms.skin.pose.rotation.axis': must not be the zero vector",
+    ),
+    (
+        "base_pose_random",
+        "robot: {base_pose: {rotation: !Uniform {}}}\n",
+        "field 'robot.base_pose': must be a fixed pose (a random distribution is not supported)",
+    ),
+    (
+        "base_pose_other_frame",
+        "robot: {base_pose: {base_frame: table}}\n",
+        "field 'robot.base_pose.base_frame': poses are given in the world frame; 'table'",
+    ),
+    (
+        "offset_nan",
+        "task_frames: [{name: t, frame: tool_tip, offset: {translation: [0, .nan, 0]}}]\n",
+        "field 'task_frames[0].offset.translation': must be 3 finite numbers",
+    ),
     ("axis_zero", "task_frames: [{name: t, frame: tool_tip, axis: [0, 0, 0]}]\n", "axis'"),
     # Deep nesting, alias bombs and executable tags.
     ("nested_lists", "name: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),

@@ -260,6 +260,10 @@ def test_bad_config_values_name_the_field(tmp_path):
         ),
         "  sample_spacing: 0.002 ": ("  sample_spacing: -1 ", "field 'task.sample_spacing'"),
         "    - [0.013, 0.021]\n": ("    - [0.013]\n", "field 'task.vertices[4]': must be 2"),
+        "- [0.013, 0.021]\n": (
+            "- [0.013, 1.0e308]\n",
+            "field 'task.vertices[4]': must be 2 finite numbers of magnitude ≤ 1e",
+        ),
         "  plane_frame: surface\n": ("  plane_frame: nowhere\n", "field 'task.plane_frame'"),
         "  degree: 5\n": ("  degree: 9\n", "field 'task.degree': must be an integer from 1 to 7"),
     }

@@ -7,6 +7,8 @@ bad value. :func:`finite_positive` is the one for a constructor's or a call's ow
 import math
 from numbers import Real
 
+import numpy as np
+
 
 def finite_positive(value, what: str, unit: str = "", *, error=None) -> float:
     """``value`` as a float if it is a finite number > 0 (numpy's scalars included).
@@ -54,12 +56,50 @@ def non_negative(fail, name: str, value, upper: float | None = None) -> None:
         fail(name, f"must be ≤ {upper:g}; got {value!r}")
 
 
+#: The largest component a configured vector may have (m, m/s, rad): a finite 1e308 passes
+#: every finiteness check, then overflows the first norm taken of it.
+MAX_VECTOR_COMPONENT = 1e6
+
+
+def _vector_rule(size: int) -> str:
+    return f"must be {size} finite numbers of magnitude ≤ {MAX_VECTOR_COMPONENT:g}"
+
+
+def finite_vector(value, what: str, size: int = 3, *, error=None) -> np.ndarray:
+    """``value`` as a float array of shape (size,), if its components are finite numbers of
+    magnitude ≤ :data:`MAX_VECTOR_COMPONENT`.
+
+    Args:
+        value: The argument (a list, a tuple or an array).
+        what: Its name in the message, e.g. ``"fixture 'pivot': point_W"``.
+        size: The length it must have.
+        error: The exception type to raise; :class:`~vf_drake.errors.FixtureError` by default.
+
+    Raises:
+        error: ``"{what} must be 3 finite numbers of magnitude ≤ 1e+06; got [...]"``.
+    """
+    try:
+        v = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.shape != (size,) or not np.all(np.abs(v) <= MAX_VECTOR_COMPONENT):
+        if error is None:
+            from vf_drake.errors import FixtureError
+
+            error = FixtureError
+        shown = list(value) if isinstance(value, (list, tuple)) else np.asarray(value)
+        raise error(f"{what} {_vector_rule(size)}; got {shown}")
+    return v
+
+
 def vector(fail, name: str, value, size: int = 3, *, nonzero: bool = False) -> None:
-    """A list of ``size`` finite numbers (not all zero, if ``nonzero``)."""
+    """A list of ``size`` finite numbers of magnitude ≤ :data:`MAX_VECTOR_COMPONENT` (not all
+    zero, if ``nonzero``)."""
     if len(value) != size or not all(
-        isinstance(v, (int, float)) and math.isfinite(v) for v in value
+        isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_VECTOR_COMPONENT
+        for v in value
     ):
-        fail(name, f"must be {size} finite numbers; got {value!r}")
+        fail(name, f"{_vector_rule(size)}; got {value!r}")
     if nonzero and math.hypot(*value) < 1e-12:
         fail(name, "must not be the zero vector")
 
@@ -85,3 +125,26 @@ def task_frame(fail, name: str, value, frame_names) -> None:
     if value not in frame_names:
         valid = format_choices(sorted(frame_names)) or "(none: add task_frames)"
         fail(name, f"no task frame '{value}'; valid choices: {valid}")
+
+
+def pose(fail, name: str, transform, *, in_world: bool = True) -> None:
+    """A fixed Drake ``schema.Transform``: no random distribution in it, its translation and its
+    rotation's numbers (``deg``, or ``angle_deg`` and a non-zero ``axis``) finite and of
+    magnitude ≤ :data:`MAX_VECTOR_COMPONENT`; in world (no other ``base_frame``) if
+    ``in_world``."""
+    from pydrake.common.schema import Rotation
+
+    if in_world and transform.base_frame not in (None, "", "world"):
+        fail(
+            f"{name}.base_frame",
+            f"poses are given in the world frame; '{transform.base_frame}' is not supported",
+        )
+    if not transform.IsDeterministic():
+        fail(name, "must be a fixed pose (a random distribution is not supported)")
+    vector(fail, f"{name}.translation", transform.translation.tolist())
+    rotation = transform.rotation.value
+    if isinstance(rotation, Rotation.Rpy):
+        vector(fail, f"{name}.rotation.deg", rotation.deg.tolist())
+    elif isinstance(rotation, Rotation.AngleAxis):
+        vector(fail, f"{name}.rotation.angle_deg", [rotation.angle_deg], size=1)
+        vector(fail, f"{name}.rotation.axis", rotation.axis.tolist(), nonzero=True)

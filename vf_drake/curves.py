@@ -22,7 +22,7 @@ from pydrake.math import BsplineBasis
 from pydrake.trajectories import BsplineTrajectory
 from scipy.interpolate import make_interp_spline
 
-from vf_drake.checks import finite_positive
+from vf_drake.checks import finite_positive, finite_vector
 from vf_drake.errors import FixtureError
 
 #: Spacing (m of the chord-length parameter) of the table used to seed closest-point searches
@@ -363,9 +363,7 @@ class ShiftedCurveLine:
     """
 
     def __init__(self, source: CurveLine, offset_W):
-        offset = np.asarray(offset_W, dtype=float).reshape(-1)
-        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-            raise FixtureError(f"the offset of C2 must be 3 finite numbers; got {offset}")
+        offset = finite_vector(offset_W, "the offset of C2")
         self.source = source
         self.offset_W = offset
 

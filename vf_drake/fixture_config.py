@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vf_drake.checks import finite_vector
 from vf_drake.errors import FixtureError, ModelError, ScenarioError, format_choices
 from vf_drake.fixtures import (
     FollowInput,
@@ -174,7 +175,7 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
 
 
 def _vector(fail, name, values) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        fail(f"{name} must be 3 finite numbers; got {list(values)}")
-    return v
+    try:
+        return finite_vector(values, name)
+    except FixtureError as e:
+        fail(str(e))

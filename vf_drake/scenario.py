@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pydrake.common.schema import Transform
 
-from vf_drake.checks import choice, integer, non_negative, positive, vector
+from vf_drake.checks import choice, integer, non_negative, pose, positive, vector
 from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
@@ -308,6 +308,9 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     choice(fail, "plant.pacing", scenario.plant.pacing, PACINGS)
     check_trials(fail, scenario.trials, scenario.seed)
     positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=10.0)
+    pose(fail, "robot.base_pose", scenario.robot.base_pose)
+    for key, phantom in scenario.phantoms.items():
+        pose(fail, f"phantoms.{key}.pose", phantom.pose)
     for joint, rate in scenario.robot.rate_limits.items():
         positive(fail, f"robot.rate_limits.{joint}", rate, upper=1e3)
     non_negative(fail, "robot.regularization", scenario.robot.regularization, upper=1.0)
@@ -334,6 +337,7 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
         if names.count(frame.name) > 1:
             fail(f"task_frames[{i}].name", f"'{frame.name}' is used twice")
         vector(fail, f"task_frames[{i}].axis", frame.axis, nonzero=True)
+        pose(fail, f"task_frames[{i}].offset", frame.offset, in_world=False)
     for joint, value in scenario.robot.initial_positions.items():
         if not math.isfinite(value):
             fail(f"robot.initial_positions.{joint}", f"must be finite; got {value!r}")

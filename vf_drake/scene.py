@@ -15,6 +15,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
+from vf_drake.checks import pose
 from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
 from vf_drake.errors import ModelError, ScenarioError, format_choices
 from vf_drake.kinematics import frame_names, joint_names
@@ -118,7 +119,9 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
 
     robot = _add_model(parser, scenario.robot.model, base, "robot.model")
     base_frame = _frame(plant, scenario.robot.base_frame, robot, "robot.base_frame")
-    plant.WeldFrames(plant.world_frame(), base_frame, _pose(scenario.robot.base_pose))
+    plant.WeldFrames(
+        plant.world_frame(), base_frame, _pose(scenario.robot.base_pose, "robot.base_pose")
+    )
 
     tool = None
     if scenario.tool.model:
@@ -136,7 +139,7 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
             frame = plant.get_body(bodies[0]).body_frame()
         else:
             raise ModelError(f"phantoms.{key}: the model '{phantom.model}' has no body")
-        X_WB = _pose(phantom.pose)
+        X_WB = _pose(phantom.pose, f"phantoms.{key}.pose")
         if not _welded_to_world(plant, instance):
             plant.WeldFrames(plant.world_frame(), frame, X_WB)
         elif not X_WB.IsExactlyIdentity():
@@ -219,10 +222,12 @@ def _frame(plant, name: str, instance, field: str):
     )
 
 
-def _pose(transform) -> RigidTransform:
-    if transform.base_frame not in (None, "", "world"):
-        raise ScenarioError(
-            f"poses are given in the world frame; base_frame '{transform.base_frame}' "
-            "is not supported"
-        )
+def _pose(transform, field: str) -> RigidTransform:
+    """The scenario's pose ``field``, checked (:func:`vf_drake.checks.pose`): a Scenario built
+    in Python reaches here without :func:`~vf_drake.scenario.CheckScenario`."""
+
+    def fail(name, message):
+        raise ScenarioError(f"field '{name}': {message}")
+
+    pose(fail, field, transform)
     return transform.GetDeterministicValue()

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import positive, task_frame
+from vf_drake.checks import positive, task_frame, vector
 from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import MoveAlongLine, StayOnPoint
@@ -91,8 +91,7 @@ class PathFollowingTask:
         if len(self.vertices) < 2:
             fail("task.vertices", f"needs at least 2 points; got {len(self.vertices)}")
         for i, v in enumerate(self.vertices):
-            if len(v) != 2 or not all(math.isfinite(x) for x in v):
-                fail(f"task.vertices[{i}]", f"must be 2 finite numbers [x, y] (m); got {v!r}")
+            vector(fail, f"task.vertices[{i}]", v, size=2)  # [x, y] (m)
         positive(fail, "task.sample_spacing", self.sample_spacing, upper=0.1)
         positive(fail, "task.shaft_offset", self.shaft_offset, upper=1.0)
         CheckPathSettings(fail, self)
