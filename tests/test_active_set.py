@@ -58,6 +58,30 @@ def test_the_sphere_step_refuses_a_start_inside_the_ball():
     assert SphereStep(factor, x0, C, d, 2.0 * np.linalg.norm(C @ x0 + d)) is None
 
 
+@pytest.mark.parametrize("radius", [1e-160, 1e-300, 5e-324])
+def test_the_sphere_step_leaves_a_ball_too_small_for_floats_to_the_solver(radius):
+    rng = np.random.default_rng(0)
+    _, _, factor, x0 = _random_program(rng)
+    C, d = rng.normal(size=(3, 7)), rng.normal(size=3)
+    assert SphereStep(factor, x0, C, d, radius) is None  # ‖y‖³ underflowed: a ZeroDivisionError
+
+
+def test_a_line_tolerance_too_small_for_floats_ticks_and_holds_the_line(arm, tip, tip_kinematics):
+    from vf_drake import MoveAlongLine
+    from vf_drake.fixtures import Line
+
+    line = Line(tip_kinematics.p_WF, [1.0, 0.0, 0.0])  # through the tip, along x
+    problem = VirtualFixtureProblem(arm, [MoveAlongLine("line", tip, line, tolerance=1e-300)])
+    q = Q0.copy()
+    for _ in range(5):  # pushed across the line and along it; no tick raises
+        report = problem.Solve(q, np.r_[0, 0, 0, 0.01, 0.01, 0], H).report
+        assert report.moves, report.message
+        q = q + report.dq
+    p_WF = problem.FrameKinematics(q, "tip").p_WF
+    assert p_WF[0] - line.point_W[0] > 1e-5  # it slid along the line
+    assert np.hypot(*(p_WF - line.point_W)[1:]) < 1e-9  # and stayed on it
+
+
 def test_the_equality_step_is_the_kkt_point_of_its_rows():
     rng = np.random.default_rng(3)
     Q, m, factor, x0 = _random_program(rng)

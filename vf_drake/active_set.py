@@ -68,7 +68,7 @@ def SphereStep(factor: np.ndarray, x0: np.ndarray, C: np.ndarray, d: np.ndarray,
         ``(x, μ)`` with μ ≥ 0 the multiplier of ½(‖C x + d‖² − ρ²) and ‖C x + d‖ = ρ to
         :data:`SPHERE_TOLERANCE` (relative); after :data:`MAX_NEWTON_ITERATIONS` without
         converging, the last μ known to lie on the feasible side (‖C x + d‖ < ρ).
-        None if S is singular.
+        None if S is singular, or if ρ is too small for the iteration's floats (≲ 1e-100).
     """
     K, info = dpotrs(factor, C.T)
     if info != 0 or not radius > 0:
@@ -100,12 +100,15 @@ def SphereStep(factor: np.ndarray, x0: np.ndarray, C: np.ndarray, d: np.ndarray,
         norm = math.sqrt(norm2)
         if abs(norm - radius) <= SPHERE_TOLERANCE * radius:
             break
+        cube = norm2 * norm
+        if not cube > 0.0:  # ‖y‖³ underflows: a ball of radius ≲ 1e-100 m; the solver decides
+            return None
         if norm > radius:
             infeasible = mu
         else:
             feasible = mu
         psi = 1.0 / norm - target
-        dpsi = slope / (norm2 * norm)  # d(1/‖y‖)/dμ = (Σ z² s/(1+μs)³) / ‖y‖³
+        dpsi = slope / cube  # d(1/‖y‖)/dμ = (Σ z² s/(1+μs)³) / ‖y‖³
         step = mu - psi / dpsi if dpsi > 0 else -1.0
         # Newton inside the bracket; otherwise bisect it.
         mu = step if infeasible < step < feasible else 0.5 * (infeasible + feasible)
