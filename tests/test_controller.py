@@ -197,6 +197,26 @@ def test_bad_control_period_is_refused(arm, line, period):
         VirtualFixtureController(arm, [line], control_period=period)
 
 
+@pytest.mark.parametrize(
+    "fixtures, message",
+    [
+        (lambda line: line, r"^fixtures must be a list of Fixtures; got MoveAlongLine$"),
+        (lambda line: "tip", r"^fixtures must be a list of Fixtures; got str$"),
+        (lambda line: [line, "tip"], r"^fixtures must be Fixtures; got a str$"),
+        (lambda line: [], r"^every phase needs at least one fixture$"),
+    ],
+    ids=["a_lone_fixture", "a_string", "a_string_among_them", "none"],
+)
+def test_fixtures_that_are_not_a_list_of_fixtures_are_refused(arm, line, fixtures, message):
+    with pytest.raises(FixtureError, match=message):
+        VirtualFixtureController(arm, fixtures(line), control_period=1e-3)
+
+
+def test_fixtures_may_be_any_iterable_of_fixtures(arm, line):
+    controller = VirtualFixtureController(arm, (f for f in [line]), control_period=1e-3)
+    assert controller.problem.fixtures == [line]
+
+
 def test_control_period_may_be_a_numpy_scalar(arm, line):
     controller = VirtualFixtureController(arm, [line], control_period=np.float32(1e-3))
     assert controller.control_period == pytest.approx(1e-3) and controller.control_period > 0

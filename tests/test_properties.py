@@ -328,7 +328,10 @@ def ticks(draw, robot: Robot, singular_families=()):
     """
     rng = np.random.default_rng(draw(SEEDS))
     q = _configuration(draw, rng, robot, singular_families)
-    kinematics = robot.kinematics(q)
+    # A target is a real place (a fixture refuses one beyond 1e6 m): for a q absurdly beyond
+    # its limits (1e300), the targets are placed at q brought to 1 beyond them.
+    lower, upper = robot.limits.lower, robot.limits.upper
+    kinematics = robot.kinematics(np.clip(q, lower - 1.0, upper + 1.0))
     frames = st.sampled_from(sorted(robot.frames))
     fixtures = []
     for i in range(draw(PICK["size"])):

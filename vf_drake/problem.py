@@ -10,7 +10,7 @@ the goals that end it; a single list of fixtures is one phase.
 """
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,6 +62,9 @@ class Phase:
     name: str
     fixtures: Sequence[Fixture]
     goals: Sequence[Goal] = field(default_factory=tuple)
+
+    def __post_init__(self):
+        self.fixtures = _listed(self.fixtures, Fixture, f"phase '{self.name}': fixtures")
 
 
 @dataclass
@@ -134,7 +137,8 @@ class VirtualFixtureProblem:
         if (fixtures is None) == (phases is None):
             raise FixtureError("give either fixtures or phases, not both and not neither")
         if phases is None:
-            phases = [Phase("main", list(fixtures))]
+            phases = [Phase("main", _listed(fixtures, Fixture, "fixtures"))]
+        phases = _listed(phases, Phase, "phases")
         if not phases or not all(p.fixtures for p in phases):
             raise FixtureError("every phase needs at least one fixture")
         check_one_dof_joints(plant)
@@ -373,6 +377,19 @@ class VirtualFixtureProblem:
 def _index_of(fixture, fixtures) -> int | None:
     """The position of ``fixture`` itself (not an equal one) in ``fixtures``, or None."""
     return next((i for i, f in enumerate(fixtures) if f is fixture), None)
+
+
+def _listed(items, kind: type, what: str) -> list:
+    """``items`` as a list, if it is a sequence of ``kind``; else a FixtureError naming ``what``
+    (a lone fixture, or a string, would otherwise fail later with an unnamed TypeError)."""
+    if isinstance(items, (str, bytes, kind)) or not isinstance(items, Iterable):
+        got = type(items).__name__
+        raise FixtureError(f"{what} must be a list of {kind.__name__}s; got {got}")
+    items = list(items)
+    wrong = [type(i).__name__ for i in items if not isinstance(i, kind)]
+    if wrong:
+        raise FixtureError(f"{what} must be {kind.__name__}s; got a {wrong[0]}")
+    return items
 
 
 def _unique_fixtures(phases) -> list[Fixture]:
