@@ -70,14 +70,15 @@ class SensorRig:
         return hand_reading_S(self.plant, q, np.asarray(f_W)) + weight + BIAS
 
     def run(self, until, f_W=None, reading=None):
-        """Steps one ms at a time, publishing the reading of ``f_W`` (or ``reading(t)``) before
-        each step; neither: silence."""
+        """Steps one ms at a time, publishing the reading of ``f_W`` (or ``reading(t)``: a
+        reading, or raw bytes to publish as they are) before each step; neither: silence."""
         t = self.simulator.get_context().get_time()
         while t < until - 1e-9:
             if f_W is not None or reading is not None:
                 value = reading(t) if reading else self.reading(f_W)
-                message = MakeForceTorqueMessage(value, t + H)
-                self.sensor.lcm.Publish(self.f.channel, message.encode())
+                data = value if isinstance(value, bytes) else None
+                data = data or MakeForceTorqueMessage(value, t + H).encode()
+                self.sensor.lcm.Publish(self.f.channel, data)
             t += H
             self.simulator.AdvanceTo(t)
 
@@ -137,6 +138,17 @@ def test_a_bad_reading_holds_the_robot(bad):
     held = rig.q()
     rig.run(0.35, reading=lambda t: bad)
     np.testing.assert_array_equal(rig.q(), held)
+
+
+def test_a_message_that_does_not_decode_goes_stale_and_holds_then_resumes():
+    rig = SensorRig()
+    rig.run(0.05, f_W=np.zeros(3))
+    rig.run(0.3, f_W=np.array([0.0, 0.5, 0.0]))
+    assert rig.status() == Status.OK
+    rig.run(0.5, reading=lambda t: b"\x00not a force-torque message")
+    assert rig.status() == Status.INPUT_INVALID
+    rig.run(0.8, f_W=np.array([0.0, 0.5, 0.0]))
+    assert rig.status() == Status.OK
 
 
 def test_a_frozen_driver_repeating_one_timestamp_goes_stale():

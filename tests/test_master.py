@@ -134,8 +134,10 @@ class LcmRig:
         self.simulator.Initialize()
 
     def publish(self, t, clutch=None, message=None):
+        """Publishes the master's pose at ``t``, or ``message`` (a message, or raw bytes)."""
         message = message or MakeMasterMessage(master_pose(t), t, clutch)
-        self.lcm.Publish(self.config.channel, message.encode())
+        data = message if isinstance(message, bytes) else message.encode()
+        self.lcm.Publish(self.config.channel, data)
 
     def run(self, until, *, publish=True, clutch=None, every=0.01):
         """Advances to ``until``, publishing the master's pose every ``every`` seconds."""
@@ -183,6 +185,18 @@ def test_lcm_clutch_pedal():
     assert valid == 0.0
     np.testing.assert_array_equal(user, 0.0)
     assert rig.run(0.4, clutch=True)[1] == 1.0
+
+
+def test_an_lcm_message_that_does_not_decode_goes_stale_then_resumes():
+    rig = LcmRig()
+    assert rig.run(0.3)[1] == 1.0
+    for k in range(10):  # 100 ms of junk: Drake's own serializer raised on the first
+        rig.publish(0.3, message=b"\x00junk")
+        rig.simulator.AdvanceTo(0.3 + (k + 1) * 0.01)
+    user, valid = outputs(rig.master, rig.context)
+    assert valid == 0.0
+    np.testing.assert_array_equal(user, 0.0)
+    assert rig.run(0.6)[1] == 1.0
 
 
 def test_lcm_message_with_the_wrong_layout_is_invalid():

@@ -306,3 +306,21 @@ def test_the_driver_cycles_at_the_servo_rate_whatever_the_control_period():
     context = driver.servo.GetMyContextFromRoot(robot.get_context())
     set_point = driver.servo.GetOutputPort("set_point").Eval(context)
     np.testing.assert_allclose(set_point[7:], 1e-3 / 0.04, rtol=1e-6)  # float32 commands
+
+
+def test_a_command_that_does_not_decode_is_dropped_and_the_last_one_kept():
+    scenario = line_scenario(time_step=1e-3)
+    driver = BuildRobotDriver(scenario, plant_mode="kinematic", lcm=DrakeLcm("memq://"))
+    names = driver.servo.joint_names
+    robot = StartRobotDriver(driver, realtime_rate=0.0)
+    channel = scenario.plant.command_channel
+    q1 = driver.q0 + 1e-3
+    driver.lcm.Publish(channel, MakeRobotStateMessage(names, q1, 0.0).encode())
+    robot.AdvanceTo(0.01)
+    for k in range(20):  # Drake's own serializer raised out of AdvanceTo on the first
+        driver.lcm.Publish(channel, b"\x00junk" if k % 2 else b"")
+        robot.AdvanceTo(0.01 + (k + 1) * 1e-3)
+    context = driver.servo.GetMyContextFromRoot(robot.get_context())
+    set_point = driver.servo.GetOutputPort("set_point").Eval(context)
+    np.testing.assert_allclose(set_point[:7], q1, atol=1e-6)  # still at the last command
+    np.testing.assert_array_equal(set_point[7:], 0.0)

@@ -64,8 +64,10 @@ class RobotRig:
         self.commands.append(np.array(message.joint_position))
 
     def publish(self, t, message=None):
+        """Publishes the robot's state at ``t``, or ``message`` (a message, or raw bytes)."""
         message = message or MakeRobotStateMessage(self.names, self.q, t)
-        self.lcm.Publish(STATE_CHANNEL, message.encode())
+        data = message if isinstance(message, bytes) else message.encode()
+        self.lcm.Publish(STATE_CHANNEL, data)
 
     def run(self, until, *, publish=True, message=None):
         """Steps one period at a time: half way to the next tick the robot takes the last
@@ -149,6 +151,23 @@ def test_a_bad_message_holds_and_sends_nothing(rig, spoil):
     assert rig.status() == Status.NON_FINITE
     # The first tick read the good first state; every later one a bad message.
     assert rig.publisher.published == len(rig.commands) == 1 and rig.publisher.withheld == 49
+
+
+@pytest.mark.parametrize(
+    "junk",
+    [lambda rig, t: b"\x00garbage", lambda rig, t: rig_state(rig, t)[:-5]],
+    ids=["garbage", "truncated"],
+)
+def test_a_message_that_does_not_decode_goes_stale_and_holds_then_resumes(rig, junk):
+    rig.run(0.1)
+    rig.run(0.15, message=lambda t: junk(rig, t))  # Drake's own serializer raised here
+    assert rig.status() == Status.NON_FINITE  # the last good state went stale
+    rig.run(0.2)
+    assert rig.status() == Status.OK
+
+
+def rig_state(rig, t) -> bytes:
+    return MakeRobotStateMessage(rig.names, rig.q, t).encode()
 
 
 def test_a_command_far_from_the_measured_robot_or_from_no_measurement_is_not_sent(arm):

@@ -1,17 +1,25 @@
-"""What every LCM connection shares: the URL check, opening the bus, and message freshness.
+"""What every LCM connection shares: the URL check, opening the bus, subscribing, and message
+freshness.
 
 A real robot (:mod:`vf_drake.robot_lcm`), a real master and a real F/T sensor
 (:mod:`vf_drake.inputs`) all come in over LCM. Each names its URL in the scenario, is opened by
-:func:`OpenLcm` (a bad URL fails with one line naming the field), and ages its messages with a
-:class:`MessageFreshness`: a message whose stamp has not changed for longer than a timeout is
-stale, and its reader reports it invalid so that the controller holds.
+:func:`OpenLcm` (a bad URL fails with one line naming the field), subscribes with
+:func:`Subscriber` (a message that does not decode is dropped, not raised out of the
+simulator), and ages its messages with a :class:`MessageFreshness`: a message whose stamp has
+not changed for longer than a timeout is stale, and its reader reports it invalid so that the
+controller holds.
 """
 
+import logging
 import math
+import struct
 
 import numpy as np
+from pydrake.systems.lcm import LcmSubscriberSystem, PySerializer
 
 from vf_drake.checks import finite_positive
+
+_log = logging.getLogger("vf_drake")
 
 #: The LCM providers a URL may name (``udpm://239.255.76.67:7667``, ``memq://``, ...).
 LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
@@ -49,6 +57,49 @@ def OpenLcm(url: str, field_name: str):
     except RuntimeError as e:
         where = url or "Drake's default"
         raise ScenarioError(f"field '{field_name}': cannot open LCM at {where}: {e}") from None
+
+
+class DroppingSerializer(PySerializer):
+    """Drake's serializer of a Python LCM type, except that a message that does not decode as
+    that type (another type on the channel, a truncated or corrupt datagram) is dropped.
+
+    Drake's own raises the decode error out of ``Simulator.AdvanceTo``, so one stray datagram
+    would stop the controller. Dropped, the subscriber keeps its last message, which then ages
+    (:class:`MessageFreshness`): the reader holds once it is stale, and a good message resumes.
+    The first drop is logged (the ``vf_drake`` logger, a warning); ``dropped`` counts them all.
+
+    Args:
+        lcm_type: The lcmgen Python class, e.g. ``drake.lcmt_robot_state``.
+        channel: The channel, for the log.
+    """
+
+    def __init__(self, lcm_type, channel: str):
+        super().__init__(lcm_type)
+        self.channel = channel
+        self.dropped = 0
+
+    def Deserialize(self, buffer, abstract_value):
+        try:
+            message = self._lcm_type.decode(buffer)
+        except (ValueError, struct.error, IndexError) as e:  # lcmgen's decode errors
+            self.dropped += 1
+            if self.dropped == 1:
+                _log.warning(
+                    "%s: dropped a %d-byte message that is not a %s (%s); later drops are "
+                    "counted, not logged",
+                    self.channel,
+                    len(buffer),
+                    self._lcm_type.__name__,
+                    e,
+                )
+            return
+        abstract_value.set_value(message)
+
+
+def Subscriber(channel: str, lcm_type, interface) -> LcmSubscriberSystem:
+    """An ``LcmSubscriberSystem`` of ``lcm_type`` on ``channel`` that drops a message it cannot
+    decode (:class:`DroppingSerializer`) instead of raising out of the simulator."""
+    return LcmSubscriberSystem(channel, DroppingSerializer(lcm_type, channel), interface)
 
 
 class MessageFreshness:

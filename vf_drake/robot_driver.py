@@ -26,7 +26,7 @@ from drake import lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
 
 from vf_drake.errors import ScenarioError
 from vf_drake.robot_lcm import MakeRobotStateMessage, MessagePositions
@@ -171,7 +171,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     from vf_drake.diagram import AddSimulatedRobot, MakeControlModel
     from vf_drake.errors import format_choices
     from vf_drake.kinematics import joint_names
-    from vf_drake.lcm_bus import OpenLcm
+    from vf_drake.lcm_bus import OpenLcm, Subscriber
 
     if plant_mode not in DRIVER_PLANT_MODES:
         raise ScenarioError(
@@ -189,7 +189,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     interface = builder.AddNamedSystem("driver_lcm", LcmInterfaceSystem(lcm))
     commands = builder.AddNamedSystem(
         "driver_lcm.commands",
-        LcmSubscriberSystem.Make(config.command_channel, lcmt_robot_state, interface),
+        Subscriber(config.command_channel, lcmt_robot_state, interface),
     )
     servo = builder.AddNamedSystem(
         "servo",

@@ -34,7 +34,7 @@ from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
 from vf_drake.errors import FixtureError
 from vf_drake.kinematics import joint_names
-from vf_drake.lcm_bus import MessageFreshness
+from vf_drake.lcm_bus import MessageFreshness, Subscriber
 
 #: Default channels.
 STATE_CHANNEL, COMMAND_CHANNEL = "VF_ROBOT_STATE", "VF_ROBOT_COMMAND"
@@ -267,7 +267,7 @@ def AddLcmRobot(
         interface = builder.AddNamedSystem(name, LcmInterfaceSystem(lcm))
     subscriber = builder.AddNamedSystem(
         f"{name}.subscriber",
-        LcmSubscriberSystem.Make(state_channel, lcmt_robot_state, interface),
+        Subscriber(state_channel, lcmt_robot_state, interface),
     )
     receiver = builder.AddNamedSystem(
         f"{name}.receiver",

@@ -20,9 +20,9 @@ import numpy as np
 from drake import lcmt_force_torque
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmInterfaceSystem
 
-from vf_drake.lcm_bus import MessageFreshness
+from vf_drake.lcm_bus import MessageFreshness, Subscriber
 
 
 class LcmForceTorqueReceiver(LeafSystem):
@@ -129,7 +129,7 @@ def AddLcmForceTorque(
     if interface is None:
         interface = builder.AddNamedSystem(name, LcmInterfaceSystem(lcm))
     subscriber = builder.AddNamedSystem(
-        f"{name}.subscriber", LcmSubscriberSystem.Make(channel, lcmt_force_torque, interface)
+        f"{name}.subscriber", Subscriber(channel, lcmt_force_torque, interface)
     )
     receiver = builder.AddNamedSystem(
         f"{name}.receiver", LcmForceTorqueReceiver(period=period, timeout=timeout)

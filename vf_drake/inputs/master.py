@@ -23,12 +23,13 @@ from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmInterfaceSystem
 
 from vf_drake.checks import finite_positive
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import twist
 from vf_drake.inputs.config import MasterConfig
+from vf_drake.lcm_bus import Subscriber
 
 #: The ``coord`` names of a master message's entries; the clutch entry is optional.
 POSE_COORDS = ("qw", "qx", "qy", "qz", "x", "y", "z")
@@ -331,7 +332,7 @@ def AddLcmMaster(builder, master: MasterRobot, lcm, *, name: str = "master_lcm")
     interface = builder.AddNamedSystem(name, LcmInterfaceSystem(lcm))
     subscriber = builder.AddNamedSystem(
         f"{name}.subscriber",
-        LcmSubscriberSystem.Make(master.config.channel, lcmt_drake_signal, interface),
+        Subscriber(master.config.channel, lcmt_drake_signal, interface),
     )
     receiver = builder.AddNamedSystem(f"{name}.receiver", LcmMasterReceiver())
     builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("message"))
