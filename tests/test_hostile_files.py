@@ -134,6 +134,22 @@ REFUSED_ON_LOAD = [
     ("joint_inf", "robot: {initial_positions: {stage_x: .inf}}\n", "initial_positions.stage_x"),
     ("sample_period_zero", "input: {force: {sample_period: 0}}\n", "'input.force.sample_period'"),
     ("surgeon_speed_nan", "surgeon: {speed: .nan}\n", "field 'surgeon.speed'"),
+    # Finite but absurd where a field names no bound of its own (a math domain error before).
+    (
+        "wobble_hz_huge",
+        "surgeon: {wobble_hz: 1.0e308}\n",
+        "field 'surgeon.wobble_hz': must be ≤ 1e+06; got 1e+308",
+    ),
+    (
+        "drift_huge",
+        "surgeon: {drift_speed: 1.0e300}\n",
+        "field 'surgeon.drift_speed': must be ≤ 1e+06",
+    ),
+    (
+        "input_speed_huge",
+        "safety: {max_input_speed: 1.0e308}\n",
+        "field 'safety.max_input_speed': must be ≤ 1e+06",
+    ),
     (
         "axis_huge",
         "task_frames: [{name: t, frame: tool_tip, axis: [0, 0, 1.0e308]}]\n",

@@ -36,38 +36,39 @@ def finite_positive(value, what: str, unit: str = "", *, error=None) -> float:
     raise error(f"{what} must be finite and > 0{unit}; got {shown}")
 
 
-def positive(fail, name: str, value, upper: float | None = None) -> None:
-    """A finite number > 0 (and ≤ upper, if given)."""
+#: The largest magnitude of a configured number (m, s, Hz, a gain, a vector's component) where
+#: its check names no bound of its own: a finite 1e308 passes every finiteness check, then
+#: overflows (a norm, a phase 2π f t) or makes a math domain error.
+MAX_SETTING = 1e6
+
+
+def positive(fail, name: str, value, upper: float = MAX_SETTING) -> None:
+    """A finite number > 0 and ≤ upper (by default :data:`MAX_SETTING`)."""
     if isinstance(value, bool) or not (
         isinstance(value, (int, float)) and math.isfinite(value) and value > 0
     ):
         fail(name, f"must be a finite number > 0; got {value!r}")
-    if upper is not None and value > upper:
+    if value > upper:
         fail(name, f"must be ≤ {upper:g}; got {value!r}")
 
 
-def non_negative(fail, name: str, value, upper: float | None = None) -> None:
-    """A finite number ≥ 0 (and ≤ upper, if given)."""
+def non_negative(fail, name: str, value, upper: float = MAX_SETTING) -> None:
+    """A finite number ≥ 0 and ≤ upper (by default :data:`MAX_SETTING`)."""
     if isinstance(value, bool) or not (
         isinstance(value, (int, float)) and math.isfinite(value) and value >= 0
     ):
         fail(name, f"must be a finite number ≥ 0; got {value!r}")
-    if upper is not None and value > upper:
+    if value > upper:
         fail(name, f"must be ≤ {upper:g}; got {value!r}")
 
 
-#: The largest component a configured vector may have (m, m/s, rad): a finite 1e308 passes
-#: every finiteness check, then overflows the first norm taken of it.
-MAX_VECTOR_COMPONENT = 1e6
-
-
 def _vector_rule(size: int) -> str:
-    return f"must be {size} finite numbers of magnitude ≤ {MAX_VECTOR_COMPONENT:g}"
+    return f"must be {size} finite numbers of magnitude ≤ {MAX_SETTING:g}"
 
 
 def finite_vector(value, what: str, size: int = 3, *, error=None) -> np.ndarray:
     """``value`` as a float array of shape (size,), if its components are finite numbers of
-    magnitude ≤ :data:`MAX_VECTOR_COMPONENT`.
+    magnitude ≤ :data:`MAX_SETTING`.
 
     Args:
         value: The argument (a list, a tuple or an array).
@@ -82,7 +83,7 @@ def finite_vector(value, what: str, size: int = 3, *, error=None) -> np.ndarray:
         v = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         v = None
-    if v is None or v.shape != (size,) or not np.all(np.abs(v) <= MAX_VECTOR_COMPONENT):
+    if v is None or v.shape != (size,) or not np.all(np.abs(v) <= MAX_SETTING):
         if error is None:
             from vf_drake.errors import FixtureError
 
@@ -93,10 +94,10 @@ def finite_vector(value, what: str, size: int = 3, *, error=None) -> np.ndarray:
 
 
 def vector(fail, name: str, value, size: int = 3, *, nonzero: bool = False) -> None:
-    """A list of ``size`` finite numbers of magnitude ≤ :data:`MAX_VECTOR_COMPONENT` (not all
+    """A list of ``size`` finite numbers of magnitude ≤ :data:`MAX_SETTING` (not all
     zero, if ``nonzero``)."""
     if len(value) != size or not all(
-        isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_VECTOR_COMPONENT
+        isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_SETTING
         for v in value
     ):
         fail(name, f"{_vector_rule(size)}; got {value!r}")
@@ -130,7 +131,7 @@ def task_frame(fail, name: str, value, frame_names) -> None:
 def pose(fail, name: str, transform, *, in_world: bool = True) -> None:
     """A fixed Drake ``schema.Transform``: no random distribution in it, its translation and its
     rotation's numbers (``deg``, or ``angle_deg`` and a non-zero ``axis``) finite and of
-    magnitude ≤ :data:`MAX_VECTOR_COMPONENT`; in world (no other ``base_frame``) if
+    magnitude ≤ :data:`MAX_SETTING`; in world (no other ``base_frame``) if
     ``in_world``."""
     from pydrake.common.schema import Rotation
 
