@@ -5,8 +5,10 @@ import pytest
 from pydrake.geometry import (
     Capsule,
     CollisionFilterDeclaration,
+    Convex,
     GeometrySet,
     HalfSpace,
+    Mesh,
     Sphere,
 )
 from pydrake.math import RigidTransform, RotationMatrix
@@ -190,6 +192,53 @@ def test_a_half_space_that_scenegraph_moves_is_refused():
     query = make_query(plant)
     with pytest.raises(FixtureError, match=r"'obstacles::floor_collision' is not on the world"):
         query.Pairs(tick.plant_context, 0.003)
+
+
+def _write_l_prism(path) -> str:
+    """A closed, outward-wound L-shaped prism (3 of its hull's 3.5 unit volumes) as .obj."""
+    corners = [(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)]
+    n = len(corners)
+    lines = [f"v {x} {y} {z}" for z in (0, 1) for x, y in corners]
+    for a, b, c in ((0, 1, 2), (0, 2, 3), (0, 3, 4), (0, 4, 5)):  # bottom and top
+        lines += [f"f {a + 1} {c + 1} {b + 1}", f"f {a + n + 1} {b + n + 1} {c + n + 1}"]
+    for i in range(n):  # the sides
+        j = (i + 1) % n
+        lines += [f"f {i + 1} {j + 1} {j + n + 1}", f"f {i + 1} {j + n + 1} {i + n + 1}"]
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+@pytest.mark.parametrize("declared_convex", [False, True])
+def test_a_concave_forbidden_mesh_is_refused_unless_declared_convex(tmp_path, declared_convex):
+    """SceneGraph measures a Mesh as its hull, which would forbid the L's notch too."""
+    obj = _write_l_prism(tmp_path / "notched.obj")
+    shape = Convex(obj, 0.002) if declared_convex else Mesh(obj, 0.002)
+    notched = ("notched", shape, RigidTransform([0.006, -0.002, 0.33]))
+    _, plant, tick = MakeClearanceScene((notched,))
+    query = make_query(plant, forbidden=("notched",))
+    if declared_convex:  # the hull is the region meant
+        assert query.Pairs(tick.plant_context, 0.003) is not None
+        return
+    with pytest.raises(
+        FixtureError, match=r"mesh 'obstacles::notched_collision' \(86% of its hull"
+    ):
+        query.Pairs(tick.plant_context, 0.003)
+
+
+def test_a_convex_forbidden_mesh_is_measured(tmp_path):
+    """A convex Mesh needs no declaration (here a box as .obj, wound inward)."""
+    corners = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
+    faces = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    obj = tmp_path / "cube.obj"
+    obj.write_text(
+        "".join(f"v {x} {y} {z}\n" for x, y, z in corners)
+        + "".join("f " + " ".join(map(str, f)) + "\n" for f in faces)
+    )
+    cube = ("cube", Mesh(str(obj), 0.004), RigidTransform([0.0028, -0.002, 0.33]))
+    _, plant, tick = MakeClearanceScene((cube,))
+    SetQ(tick, np.zeros(7))
+    pairs = make_query(plant, forbidden=("cube",)).Pairs(tick.plant_context, 0.003)
+    assert pairs and pairs[0].distance == pytest.approx(0.0028 - 0.0015, abs=1e-6)
 
 
 def test_box_is_not_a_polytope_of_the_robot(scene):

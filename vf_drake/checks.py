@@ -97,8 +97,7 @@ def vector(fail, name: str, value, size: int = 3, *, nonzero: bool = False) -> N
     """A list of ``size`` finite numbers of magnitude ≤ :data:`MAX_SETTING` (not all
     zero, if ``nonzero``)."""
     if len(value) != size or not all(
-        isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_SETTING
-        for v in value
+        isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_SETTING for v in value
     ):
         fail(name, f"{_vector_rule(size)}; got {value!r}")
     if nonzero and math.hypot(*value) < 1e-12:

@@ -46,6 +46,7 @@ from vf_drake.clearance.capsule_distance import (
     SegmentPolytopes,
     TransformPolytope,
 )
+from vf_drake.clearance.hollow_meshes import HollowMeshes, HollowMeshMessage
 from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
 from vf_drake.clearance.shape_bounds import (
     BoundingCapsule,
@@ -259,6 +260,8 @@ class ClearanceQuery:
                     continue
                 X = query_object.GetPoseInWorld(gid).GetAsMatrix34()
                 fixed.append((gid, body.index(), shape, X[:, :3], X[:, 3]))
+        if hollow := HollowMeshes(inspector, [f[0] for f in fixed] + [m[0] for m in self.moving]):
+            raise FixtureError(HollowMeshMessage(hollow))
         self.fixed_ids = [f[0] for f in fixed]
         self.fixed_bodies = [f[1] for f in fixed]
         self.fixed_index = {gid.get_value(): i for i, gid in enumerate(self.fixed_ids)}
