@@ -165,3 +165,13 @@ def test_bad_inputs_are_explained():
         polyline_samples([[0, 0], [1, 0]], 0)
     with pytest.raises(FixtureError, match=r"the offset of C2 must be 3 finite numbers"):
         ShiftedCurveLine(None, [0, 1])
+
+
+def test_a_path_too_long_or_cut_too_fine_is_refused_before_it_is_built():
+    # 1000 km of vertices (typed in mm, say): its table alone would take hundreds of GB.
+    with pytest.raises(FixtureError, match=r"^the path is 1e\+06 m long, more than 10 m"):
+        polyline_samples([[0, 0], [1e6, 0]], 0.002)
+    with pytest.raises(FixtureError, match=r"^the path is 20 m long, more than 10 m"):
+        PathCurve(np.c_[np.linspace(0, 20, 50), np.zeros(50), np.zeros(50)])
+    with pytest.raises(FixtureError, match=r"cuts the 0.05 m path into 50000001 samples, more "):
+        polyline_samples([[0, 0], [0.05, 0]], 1e-9)

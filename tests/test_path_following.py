@@ -260,6 +260,10 @@ def test_bad_config_values_name_the_field(tmp_path):
         ),
         "  sample_spacing: 0.002 ": ("  sample_spacing: -1 ", "field 'task.sample_spacing'"),
         "    - [0.013, 0.021]\n": ("    - [0.013]\n", "field 'task.vertices[4]': must be 2"),
+        "[0.013, 0.021]\n": (
+            "[1000.0, 0.021]\n",  # in mm, not m: a path of 1 km
+            "field 'task.vertices': the path is 2000 m long, more than 10 m",
+        ),
         "- [0.013, 0.021]\n": (
             "- [0.013, 1.0e308]\n",
             "field 'task.vertices[4]': must be 2 finite numbers of magnitude ≤ 1e",

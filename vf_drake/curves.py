@@ -29,6 +29,13 @@ from vf_drake.errors import FixtureError
 #: and to integrate the arc length.
 TABLE_SPACING = 5e-5
 
+#: The longest path (m): its table holds one entry per TABLE_SPACING (a 1000 km path, vertices
+#: typed in mm say, would take hundreds of GB).
+MAX_PATH_LENGTH = 10.0
+
+#: The most samples a polyline may be cut into (a 0.1 µm sample spacing, say).
+MAX_PATH_SAMPLES = 100_000
+
 #: Half-width (table entries) of the local closest-point search around the last answer: ±2 mm.
 LOCAL_WINDOW = 40
 
@@ -82,16 +89,31 @@ def polyline_samples(vertices, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     if V.shape[1] == 2:
         V = np.column_stack((V, np.zeros(len(V))))
     finite_positive(spacing, "the sample spacing", "m")
+    lengths = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    if np.any(lengths < 1e-9):
+        i = int(np.argmax(lengths < 1e-9))
+        raise FixtureError(f"vertices {i} and {i + 1} coincide")
+    _check_length(float(lengths.sum()))
+    parts = [math.ceil(length / spacing - 1e-9) for length in lengths.tolist()]
+    if 1 + sum(parts) > MAX_PATH_SAMPLES:
+        raise FixtureError(
+            f"a sample spacing of {spacing:g} m cuts the {lengths.sum():.4g} m path into "
+            f"{1 + sum(parts)} samples, more than {MAX_PATH_SAMPLES}"
+        )
     samples = [V[0]]
     indices = [0]
-    for i, (a, b) in enumerate(itertools.pairwise(V)):
-        length = float(np.linalg.norm(b - a))
-        if length < 1e-9:
-            raise FixtureError(f"vertices {i} and {i + 1} coincide")
-        parts = math.ceil(length / spacing - 1e-9)
-        samples += [a + (b - a) * (j / parts) for j in range(1, parts + 1)]
+    for (a, b), count in zip(itertools.pairwise(V), parts):
+        samples += [a + (b - a) * (j / count) for j in range(1, count + 1)]
         indices.append(len(samples) - 1)
     return np.array(samples), np.array(indices)
+
+
+def _check_length(length: float) -> None:
+    if length > MAX_PATH_LENGTH:
+        raise FixtureError(
+            f"the path is {length:.4g} m long, more than {MAX_PATH_LENGTH:g} m (are its points "
+            "in metres?)"
+        )
 
 
 def turn_angles(vertices) -> np.ndarray:
@@ -136,6 +158,7 @@ class PathCurve:
             i = int(np.argmax(chords < 1e-9))
             raise FixtureError(f"samples {i} and {i + 1} coincide")
         u = np.r_[0.0, np.cumsum(chords)]
+        _check_length(float(u[-1]))
         spline = make_interp_spline(u, P, k=degree)
         basis = BsplineBasis(degree + 1, spline.t)
         self.trajectory = BsplineTrajectory(basis, [c.reshape(3, 1) for c in spline.c])
