@@ -7,6 +7,7 @@ import pytest
 
 from vf_drake import FixtureError
 from vf_drake.polyhedra import (
+    MAX_FACETS,
     circle_facets,
     circumradius,
     facets_for,
@@ -75,3 +76,25 @@ def test_facets_for_dispatches_and_validates():
         facets_for(2, (3, 3))
     with pytest.raises(FixtureError, match="do not bound"):
         facets_for(2, [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+
+
+@pytest.mark.parametrize("facets", [(3,), (8, 4, 2), (8, 4.5), "8x4"])
+def test_a_sphere_bound_takes_exactly_two_ints(facets):
+    # Not a ValueError from unpacking, or a silent int(4.5): the same one line as for an int.
+    with pytest.raises(FixtureError, match=r"takes facets = \(n, m\), two ints"):
+        facets_for(3, facets)
+
+
+@pytest.mark.parametrize(
+    "make, count",
+    [
+        (lambda: sphere_facets(100_000, 100_000), 10**10),  # asked numpy for 75 GiB
+        (lambda: circle_facets(10**6), 10**6),
+        (lambda: spread_sphere_facets(5000), 5000),
+        (lambda: facets_for(2, np.tile([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]], (2000, 1))), 6000),
+    ],
+    ids=["sphere", "circle", "spread", "explicit"],
+)
+def test_more_than_max_facets_are_refused_before_they_are_made(make, count):
+    with pytest.raises(FixtureError, match=rf"makes {count} facets, more than {MAX_FACETS}$"):
+        make()

@@ -12,6 +12,16 @@ from scipy.spatial import ConvexHull, QhullError
 
 from vf_drake.errors import FixtureError
 
+#: The most facets a polyhedral ball may have: far past any approximation in use (the bench
+#: goes to 256 rows), and small enough that its matrices stay small (n×m = 10⁵ × 10⁵ asked for
+#: 75 GiB).
+MAX_FACETS = 4096
+
+
+def _check_count(count: int, what: str) -> None:
+    if count > MAX_FACETS:
+        raise FixtureError(f"{what} makes {count} facets, more than {MAX_FACETS}")
+
 
 def sphere_facets(n: int, m: int) -> np.ndarray:
     """Returns the paper's n×m facet normals of the sphere (eq. 22.8), shape (k, 3).
@@ -23,6 +33,7 @@ def sphere_facets(n: int, m: int) -> np.ndarray:
     """
     if n < 1 or m < 1:
         raise FixtureError(f"sphere facets need n ≥ 1 and m ≥ 1; got n={n}, m={m}")
+    _check_count(n * m, f"the paper's sphere polyhedron with n={n}, m={m}")
     alpha = 2.0 * math.pi * np.arange(n) / n
     beta = 2.0 * math.pi * np.arange(m) / m
     A, B = np.meshgrid(alpha, beta, indexing="ij")
@@ -43,6 +54,7 @@ def circle_facets(n: int) -> np.ndarray:
     """
     if n < 3:
         raise FixtureError(f"a bounded polygon needs n ≥ 3 facets; got n={n}")
+    _check_count(n, f"the {n}-gon")
     alpha = 2.0 * math.pi * np.arange(n) / n
     return np.column_stack((np.cos(alpha), np.sin(alpha)))
 
@@ -55,6 +67,7 @@ def spread_sphere_facets(k: int) -> np.ndarray:
     """
     if k < 4:
         raise FixtureError(f"a bounded polyhedron in 3-D needs k ≥ 4 facets; got k={k}")
+    _check_count(k, f"a spread of {k}")
     i = np.arange(k) + 0.5
     z = 1.0 - 2.0 * i / k
     r = np.sqrt(1.0 - z * z)
@@ -74,6 +87,7 @@ def facets_for(dimension: int, facets) -> np.ndarray:
         F = np.asarray(facets, dtype=float)
         if F.ndim != 2 or F.shape[1] != dimension:
             raise FixtureError(f"explicit facets must have shape (k, {dimension}); got {F.shape}")
+        _check_count(len(F), "the explicit facet list")
         lengths = np.linalg.norm(F, axis=1)
         if np.any(lengths < 1e-12) or not np.all(np.isfinite(F)):
             raise FixtureError("explicit facet normals must be finite and non-zero")
@@ -90,8 +104,13 @@ def facets_for(dimension: int, facets) -> np.ndarray:
             raise FixtureError(
                 f"a 3-D (sphere) bound takes facets = (n, m), the paper's n×m; got {facets!r}"
             )
-        n, m = facets
-        return sphere_facets(int(n), int(m))
+        pair = tuple(facets) if isinstance(facets, (list, tuple)) else ()
+        if len(pair) != 2 or not all(isinstance(v, (int, np.integer)) for v in pair):
+            raise FixtureError(
+                f"a 3-D (sphere) bound takes facets = (n, m), two ints, the paper's n×m; "
+                f"got {facets!r}"
+            )
+        return sphere_facets(int(pair[0]), int(pair[1]))
     raise FixtureError(f"polyhedral bounds exist for 2-D and 3-D errors, not {dimension}-D")
 
 
