@@ -322,6 +322,48 @@ def test_fixture_parameters_are_validated(tip):
         StayOnPoint("p", tip, [0, 0, 0], recovery="sometimes")
 
 
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (
+            lambda tip: RotateAroundLine("c", tip, [0, 0, 1], angle="wide"),
+            "angle must be a number",
+        ),
+        (lambda tip: RotateAroundLine("c", tip, [0, 0, 1], angle=[0.3]), "angle must be a number"),
+        (
+            lambda tip: MaintainDirection("d", tip, [0, 0, 1], hold_roll=np.ones(3)),
+            "hold_roll must be True or False; got array",
+        ),
+        (
+            lambda tip: RotateAroundLine("c", tip, [0, 0, 1], hold_roll="no"),
+            "hold_roll must be True or False; got 'no'",  # bool("no") is True
+        ),
+        (lambda tip: FollowInput("f", tip, components=["all"]), "components must be 'all'"),
+        (
+            lambda tip: MoveAlongLine("l", tip, 3.2),
+            "line must be a Line, a \\(point, direction\\)",
+        ),
+    ],
+    ids=[
+        "angle_string",
+        "angle_list",
+        "hold_roll_array",
+        "hold_roll_string",
+        "components_list",
+        "line_number",
+    ],
+)
+def test_arguments_of_the_wrong_type_name_the_fixture_and_the_argument(tip, make, message):
+    # Not a TypeError or ValueError from deep inside (an array's truth value, a dict lookup).
+    with pytest.raises(FixtureError, match=f"^fixture '[a-z]': {message}"):
+        make(tip)
+
+
+def test_a_line_may_be_given_as_a_point_and_a_direction(tip):
+    fixture = MoveAlongLine("l", tip, ([0.1, 0.0, 0.3], [0.0, 0.0, 2.0]))
+    np.testing.assert_allclose(fixture.line.direction_W, [0, 0, 1])
+
+
 def test_a_planes_error_size_is_the_depth_below_it_or_on_it_the_distance():
     frame = TaskFrame("tip", "tool_tip")
     heights = np.array([0.4, 0.0, -2e-3])  # above, on, below (m)
