@@ -7,6 +7,7 @@ each (``jobs``): trial k's seed is seed + k either way, so the logs are the same
 
 import math
 import multiprocessing
+import os
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -98,7 +99,8 @@ def RunScenario(
 
     Raises:
         ScenarioError: ``trials`` or ``seed`` out of range (as a scenario's, see
-            :func:`~vf_drake.scenario.check_trials`).
+            :func:`~vf_drake.scenario.check_trials`), or the trials' logs would need more than
+            :data:`LOG_MEMORY_SHARE` of the machine's memory (checked before the first runs).
         ValueError: ``jobs`` is not an integer ≥ 1, ``realtime_rate`` is not finite and ≥ 0,
             or ``record`` is asked without ``meshcat`` (nothing would be recorded).
     """
@@ -126,12 +128,15 @@ def RunScenario(
             # Built here first: a scenario that does not build fails before any process starts,
             # and the metrics need its task and plant.
             simulations.append(BuildSimulation(scenario, seed=seed, input_source=input_source))
+            _CheckLogMemory(simulations[0], scenario, trials, concurrent=min(jobs, trials))
             _RunInProcesses(
                 scenario, seed, input_source, trials, min(jobs, trials), bar, logs, wall
             )
         for k in range(0 if parallel else trials):
             view = meshcat if k == 0 else None
             sim = BuildSimulation(scenario, meshcat=view, seed=seed + k, input_source=input_source)
+            if k == 0:
+                _CheckLogMemory(sim, scenario, trials, concurrent=1)
             simulations.append(sim)
             start = time.perf_counter()
             try:
@@ -150,6 +155,44 @@ def RunScenario(
     problem = simulations[0].controller.problem  # its fixtures: the task's and keep_clear's
     metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics, problem.fixtures)
     return RunResult(logs, metrics, simulations, wall)
+
+
+#: The largest share of the machine's memory a run's logs may need: a run that exhausts it dies
+#: with every trial's log (and, on a real robot, stops commanding it mid-task).
+LOG_MEMORY_SHARE = 0.5
+
+
+def PhysicalMemory() -> int | None:
+    """The machine's physical memory (bytes), or None where the OS does not say."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _CheckLogMemory(sim, scenario, trials: int, *, concurrent: int) -> None:
+    """Refuses a run whose logs would need more than :data:`LOG_MEMORY_SHARE` of the memory.
+
+    Every trial's log is kept (every tick, every signal: the metrics and ``--log`` read them),
+    and a trial's log peaks at about 3× its size while Drake's log sink doubles its storage.
+
+    Raises:
+        ScenarioError: Naming the duration, the trials and the memory each would need.
+    """
+    memory = PhysicalMemory()
+    if memory is None:
+        return
+    ticks = scenario.duration / scenario.control_period + 2
+    per_trial = ticks * (sim.logger.get_input_port().size() + 1) * 8.0  # float64, and the time
+    need = per_trial * (trials + 2 * concurrent)
+    if need > LOG_MEMORY_SHARE * memory:
+        raise ScenarioError(
+            f"field 'duration': {trials} trial(s) of {scenario.duration:g} s at "
+            f"{1.0 / scenario.control_period:g} Hz would log {need / 2**30:.3g} GiB, more than "
+            f"{LOG_MEMORY_SHARE:.0%} of this machine's {memory / 2**30:.3g} GiB of memory "
+            f"({per_trial / scenario.duration / 2**20:.3g} MiB per simulated second); run "
+            "shorter or fewer trials"
+        )
 
 
 def _argument_error(name: str, message: str):
