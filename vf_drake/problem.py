@@ -380,7 +380,7 @@ def _index_of(fixture, fixtures) -> int | None:
 
 
 def _listed(items, kind: type, what: str) -> list:
-    """``items`` as a list, if it is a sequence of ``kind``; else a FixtureError naming ``what``
+    """``items`` as a list, if it is an iterable of ``kind``; else a FixtureError naming ``what``
     (a lone fixture, or a string, would otherwise fail later with an unnamed TypeError)."""
     if isinstance(items, (str, bytes, kind)) or not isinstance(items, Iterable):
         got = type(items).__name__
