@@ -229,6 +229,16 @@ def test_non_finite_initial_state_is_refused(arm, line):
         Simulator(c, context).Initialize()
 
 
+def test_an_initial_state_far_out_of_range_is_refused(arm, line):
+    # The first command is a hold where the robot reads: 10 m on a 0.4 m stage, here.
+    c = _controller(arm, line)
+    q = Q0.copy()
+    q[1] = 10.0
+    context = _fixed(c, q, np.zeros(6))
+    with pytest.raises(FixtureError, match=r"initial robot state is out of range: joint 'j2'"):
+        Simulator(c, context).Initialize()
+
+
 def test_a_late_tick_holds_and_the_next_on_time_tick_moves(arm, line):
     c = _controller(arm, line)
     context = _fixed(c, Q0, PUSH)

@@ -393,6 +393,14 @@ def _size(e, F) -> float:
     return float(np.linalg.norm(e)) if F is None else float((F @ e).max())
 
 
+def expected_state_hold(q, limits, safety) -> Status | None:
+    """The hold a joint read far beyond its range calls for, before the input is looked at."""
+    margin = safety.max_limit_overrun * (limits.upper - limits.lower)
+    if np.any((q < limits.lower - margin) | (q > limits.upper + margin)):
+        return Status.STATE_OUT_OF_RANGE
+    return None
+
+
 def expected_input_hold(V, valid, safety) -> Status | None:
     """The hold a bad input calls for, before any fixture is looked at."""
     if not valid:
@@ -427,7 +435,9 @@ def check_tick(robot: Robot, problem, fixtures, q, V, h, valid, relax, result) -
     assert np.all(dq[q < limits.lower] >= 0.0), "a joint beyond its lower limit went further"
 
     names = {f.name for f in fixtures} | {"joint_limits"}
-    cause = expected_input_hold(V, valid, problem.safety)
+    cause = expected_state_hold(q, limits, problem.safety) or expected_input_hold(
+        V, valid, problem.safety
+    )
     if cause is not None:
         assert status == cause, (status, report.message)
     if status.moves:
@@ -491,7 +501,9 @@ def test_every_tick_on_the_mixed_arm_is_finite_limited_and_bounded_or_held(mixed
 
     property_()
     _assert_both_outcomes(
-        counts, MIXED_EXAMPLES, also=(Status.INPUT_OUT_OF_RANGE, Status.INFEASIBLE)
+        counts,
+        MIXED_EXAMPLES,
+        also=(Status.INPUT_OUT_OF_RANGE, Status.INFEASIBLE, Status.STATE_OUT_OF_RANGE),
     )
 
 
@@ -563,11 +575,13 @@ GARBAGE_EXAMPLES = 400
 
 
 def test_non_finite_or_absurd_robot_states_hold(mixed):
-    """A NaN or ±inf joint reading never moves the robot, whatever the fixtures or input."""
+    """A NaN, ±inf or far-out-of-range joint reading (an encoder fault: 10 m on a 0.4 m stage)
+    never moves the robot, whatever the fixtures or input."""
     counts = Counter()
+    absurd = [math.nan, math.inf, -math.inf, 10.0, -1e6, 1e300]
 
     @_settings(GARBAGE_EXAMPLES)
-    @given(ticks(mixed), st.integers(0, 6), st.sampled_from([math.nan, math.inf, -math.inf]))
+    @given(ticks(mixed), st.integers(0, 6), st.sampled_from(absurd))
     def property_(case, joint, value):
         q, fixtures, V, h, valid, relax = case
         q = q.copy()
@@ -575,13 +589,15 @@ def test_non_finite_or_absurd_robot_states_hold(mixed):
         problem = VirtualFixtureProblem(mixed.plant, fixtures, joint_limits=mixed.limits)
         result = problem.Solve(q, V, h, relax=relax, input_valid=valid)
         report = result.report
-        assert report.status == Status.NON_FINITE, report
+        expected = Status.NON_FINITE if not math.isfinite(value) else Status.STATE_OUT_OF_RANGE
+        assert report.status == expected, report
         np.testing.assert_array_equal(report.dq, 0.0)
         assert report.message
         counts[report.status] += 1
 
     property_()
-    assert counts[Status.NON_FINITE] >= GARBAGE_EXAMPLES
+    assert sum(counts.values()) >= GARBAGE_EXAMPLES
+    assert counts[Status.NON_FINITE] and counts[Status.STATE_OUT_OF_RANGE], counts
 
 
 STEP_EXAMPLES = 3000

@@ -166,6 +166,33 @@ def test_a_message_that_does_not_decode_goes_stale_and_holds_then_resumes(rig, j
     assert rig.status() == Status.OK
 
 
+@pytest.mark.parametrize("drift", [False, True], ids=["glitch", "drift"])
+def test_a_joint_read_out_of_range_is_never_commanded_there(rig, drift):
+    """An encoder on the 0.4 m stage j2 that jumps to 10 m, or creeps out of the range too
+    slowly to be a jump: before, the controller stepped from the reading and sent the robot
+    49 commands near 10 m."""
+    limits = rig.controller.problem.joint_limits
+    margin = 0.1 * (limits.upper - limits.lower)
+    creep = 2.5 * limits.rate[1]  # below the jump check's 3 × the rate limit
+    rig.run(0.05)
+    sent = len(rig.commands)
+    start = rig.q[1]
+    beyond = limits.upper[1] + margin[1] + 0.01
+    until = 0.05 + (beyond - start) / creep if drift else 0.15
+
+    def message(t):
+        q = rig.q.copy()
+        q[1] = start + creep * (t - 0.05) if drift else 10.0
+        return MakeRobotStateMessage(rig.names, q, t)
+
+    rig.run(until, message=message)
+    assert rig.status() == Status.STATE_OUT_OF_RANGE
+    commands = np.array(rig.commands[sent:])
+    assert np.all(commands <= limits.upper + margin) and np.all(commands >= limits.lower - margin)
+    rig.run(until + 0.1)  # the reading is right again: the robot moves on
+    assert rig.status() == Status.OK
+
+
 def rig_state(rig, t) -> bytes:
     return MakeRobotStateMessage(rig.names, rig.q, t).encode()
 

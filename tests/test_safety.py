@@ -51,6 +51,38 @@ def test_non_finite_robot_state_holds(arm, tip, tip_kinematics):
     _assert_holds(problem.Solve(q, np.zeros(6), H), Status.NON_FINITE)
 
 
+@pytest.mark.parametrize("reading", [0.3 + 0.041, -0.1 - 0.041, 10.0, 1e300])
+def test_a_joint_read_far_beyond_its_range_holds_as_an_encoder_fault(
+    arm, tip, tip_kinematics, reading
+):
+    # j2 is a 0.4 m stage, [-0.1, 0.3] m: more than 10 % of its range out is no overshoot.
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
+    q = Q0.copy()
+    q[1] = reading
+    _assert_holds(problem.Solve(q, np.r_[0, 0, 0, 0.01, 0, 0], H), Status.STATE_OUT_OF_RANGE)
+    assert "joint 'j2' reads" in problem.Solve(q, np.zeros(6), H).report.message
+
+
+@pytest.mark.parametrize("reading", [0.3 + 0.039, -0.1 - 0.039])
+def test_a_joint_a_little_beyond_its_range_may_come_back(arm, tip, tip_kinematics, reading):
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
+    q = Q0.copy()
+    q[1] = reading
+    report = problem.Solve(q, np.r_[0, 0, 0, 0.01, 0, 0], H).report
+    assert report.status == Status.OK, report.message
+    assert report.dq[1] * (reading - 0.1) <= 0.0  # toward the range, or not at all
+
+
+def test_the_overrun_margin_is_a_safety_limit(arm, tip, tip_kinematics):
+    wide = SafetyLimits(max_limit_overrun=100.0)
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)], safety=wide)
+    q = Q0.copy()
+    q[1] = 10.0
+    assert problem.Solve(q, np.zeros(6), H).report.status == Status.OK
+    with pytest.raises(FixtureError, match="max_limit_overrun must be a finite number > 0"):
+        SafetyLimits(max_limit_overrun=0.0)
+
+
 def test_huge_user_input_holds(arm, tip, tip_kinematics):
     problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     result = problem.Solve(Q0, np.r_[0, 0, 0, 1e30, 0, 0], H)

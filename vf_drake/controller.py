@@ -87,8 +87,9 @@ class VirtualFixtureController(LeafSystem):
 
     A hold latches the measured position at its first tick and commands it until a tick may
     move again; a hold on a non-finite or jumping reading (``STATE_JUMP``: a joint read moving
-    faster than ``safety.max_joint_jump_factor`` × its rate limit) latches the last commanded
-    position instead, so a spike is never commanded.
+    faster than ``safety.max_joint_jump_factor`` × its rate limit), or on one far beyond the
+    joint's range (``STATE_OUT_OF_RANGE``: by more than ``safety.max_limit_overrun`` of it),
+    latches the last commanded position instead, so a faulty reading is never commanded.
 
     Where each step starts (``step_from``): the paper's controller solves at the measured q and
     commands q + Δq, which is exact for a robot that reaches each command within the period (a
@@ -216,6 +217,15 @@ class VirtualFixtureController(LeafSystem):
         q = self._state_port.Eval(context)[: self._n]
         if not np.all(np.isfinite(q)):
             raise FixtureError("the initial robot state is not finite")
+        limits = self.problem.joint_limits
+        joint = limits.overrun(q, self.problem.safety.max_limit_overrun)
+        if joint is not None:  # the first command (a hold) would send the robot there
+            raise FixtureError(
+                f"the initial robot state is out of range: joint '{limits.names[joint]}' reads "
+                f"{q[joint]:.6g}, beyond its limits [{limits.lower[joint]:.6g}, "
+                f"{limits.upper[joint]:.6g}] by more than "
+                f"{self.problem.safety.max_limit_overrun:.0%} of its range"
+            )
         state.get_mutable_discrete_state(self._command_state).set_value(
             np.concatenate((q, np.zeros(self._n)))
         )
@@ -292,8 +302,13 @@ class VirtualFixtureController(LeafSystem):
         else:
             if clock[_LATCH] == 0.0:
                 # Latch the hold where the step would start: the robot (or, stepping from the
-                # command, where it was sent); where it was sent if q is unreadable or a spike.
-                readable = jump is None and np.all(np.isfinite(q))
+                # command, where it was sent); where it was sent if q is unreadable, a spike or
+                # out of the joints' range (a command there would send the robot there).
+                readable = (
+                    jump is None
+                    and report.status is not Status.STATE_OUT_OF_RANGE
+                    and np.all(np.isfinite(q))
+                )
                 command[:n] = start_q if readable else command[:n] + command[n:]
             command[n:] = 0.0
             clock[_LATCH] = 1.0

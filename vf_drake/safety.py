@@ -43,6 +43,10 @@ class Status(enum.IntEnum):
     #: A joint's reading moved faster than ``max_joint_jump_factor`` × its rate limit since the
     #: last tick (an encoder spike); the robot holds where it was last sent, not at the reading.
     STATE_JUMP = 12
+    #: A joint's reading lies beyond its position limits by more than ``max_limit_overrun`` of
+    #: its range: no robot gets there, so the encoder is faulty; the robot holds where it was
+    #: last sent, and no step is taken from the reading.
+    STATE_OUT_OF_RANGE = 13
 
     @property
     def reason(self) -> str:
@@ -79,6 +83,11 @@ class SafetyLimits:
             fast, so the reading is a spike. 3 by default; 0 disables the check (e.g. for
             encoder noise larger than q̇_max h). A step that persists is trusted after one
             held tick: the check catches spikes, not a slipped encoder.
+        max_limit_overrun: Hold if a joint reads beyond its position limits by more than this
+            fraction of its range (upper − lower; a joint without finite limits is not
+            checked): a dynamic plant overshoots a limit by a little, while a reading of 10 m
+            on a 0.4 m stage is an encoder fault, and a step from it would command the robot
+            there. 0.1 by default.
     """
 
     max_input_speed: float = 0.1
@@ -89,6 +98,7 @@ class SafetyLimits:
     relax_scale: float = 10.0
     late_tick_factor: float = 1.5
     max_joint_jump_factor: float = 3.0
+    max_limit_overrun: float = 0.1
 
     def __post_init__(self):
         def fail(name, message):
@@ -105,6 +115,7 @@ class SafetyLimits:
             "max_residual_ratio",
             "relax_scale",
             "late_tick_factor",
+            "max_limit_overrun",
         ):
             positive(fail, prefix + name, getattr(self, name))
         non_negative(fail, prefix + "min_singular_value", self.min_singular_value)
