@@ -122,6 +122,19 @@ REFUSED_ON_LOAD = [
         "field 'seed': must be an integer from 0 to 4294967295; got -1",
     ),
     ("time_step_zero", "plant: {time_step: 0}\n", "field 'plant.time_step': must be a finite"),
+    # Positive but so short that the run would step without end (a fuzzed run hung).
+    ("period_tiny", "control_period: 1.0e-300\n", "field 'control_period': must be ≥ 1e-05"),
+    ("time_step_tiny", "plant: {time_step: 1.0e-9}\n", "field 'plant.time_step': must be ≥ 1e-06"),
+    (
+        "sample_period_tiny",
+        "input: {force: {sample_period: 1.0e-300}}\n",
+        "field 'input.force.sample_period': must be ≥ 1e-05",
+    ),
+    (
+        "poll_period_tiny",
+        "input: {joystick: {poll_period: 1.0e-300}}\n",
+        "field 'input.joystick.poll_period': must be ≥ 1e-05",
+    ),
     (
         "rate_scale_huge",
         "robot: {rate_scale: 1.0e308}\n",

@@ -42,14 +42,21 @@ def finite_positive(value, what: str, unit: str = "", *, error=None) -> float:
 MAX_SETTING = 1e6
 
 
-def positive(fail, name: str, value, upper: float = MAX_SETTING) -> None:
-    """A finite number > 0 and ≤ upper (by default :data:`MAX_SETTING`)."""
+#: The shortest period a configuration may give a periodic event (s), 100 kHz: a tiny one
+#: (1e-300 s) passes as > 0, then steps without end.
+MIN_PERIOD = 1e-5
+
+
+def positive(fail, name: str, value, upper: float = MAX_SETTING, *, least: float = 0.0) -> None:
+    """A finite number > 0, ≥ ``least`` and ≤ upper (by default :data:`MAX_SETTING`)."""
     if isinstance(value, bool) or not (
         isinstance(value, (int, float)) and math.isfinite(value) and value > 0
     ):
         fail(name, f"must be a finite number > 0; got {value!r}")
     if value > upper:
         fail(name, f"must be ≤ {upper:g}; got {value!r}")
+    if value < least:
+        fail(name, f"must be ≥ {least:g}; got {value!r}")
 
 
 def non_negative(fail, name: str, value, upper: float = MAX_SETTING) -> None:

@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass, field
 
-from vf_drake.checks import choice, non_negative, positive, vector
+from vf_drake.checks import MIN_PERIOD, choice, non_negative, positive, vector
 from vf_drake.errors import format_choices
 from vf_drake.lcm_bus import lcm_url
 
@@ -165,10 +165,10 @@ class InputConfig:
         choice(fail, "input.force.source", f.source, FORCE_SOURCES)
         if not f.sensor_frame:
             fail("input.force.sensor_frame", "must name the F/T sensor's frame")
+        positive(fail, "input.force.sample_period", f.sample_period, least=MIN_PERIOD)
         for name in (
             "admittance_linear",
             "admittance_angular",
-            "sample_period",
             "cutoff_hz",
             "force_range",
             "torque_range",
@@ -190,10 +190,10 @@ class InputConfig:
                 "input.joystick.driven_by",
                 f"must be {format_choices(JOYSTICK_DRIVERS)}; got {j.driven_by!r}",
             )
+        positive(fail, "input.joystick.poll_period", j.poll_period, least=MIN_PERIOD)
         for name in (
             "max_speed",
             "max_angular_speed",
-            "poll_period",
             "stick_travel",
             "stick_angle_travel",
         ):
