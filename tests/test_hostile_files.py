@@ -122,6 +122,12 @@ REFUSED_ON_LOAD = [
         "field 'seed': must be an integer from 0 to 4294967295; got -1",
     ),
     ("time_step_zero", "plant: {time_step: 0}\n", "field 'plant.time_step': must be a finite"),
+    (
+        "depth_amplitude_huge",
+        "task_frames: [{name: tool_tip, frame: tool_tip}]\n"
+        "task: !TrocarTask {depth_amplitude: 1.0e308}\n",
+        "field 'task.depth_amplitude': must be ≤ 0.1; got 1e+308",
+    ),
     # Positive but so short that the run would step without end (a fuzzed run hung).
     ("period_tiny", "control_period: 1.0e-300\n", "field 'control_period': must be ≥ 1e-05"),
     ("time_step_tiny", "plant: {time_step: 1.0e-9}\n", "field 'plant.time_step': must be ≥ 1e-06"),

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import positive, task_frame, vector
+from vf_drake.checks import non_negative, positive, task_frame, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import FollowInput, PassThroughPoint
 from vf_drake.geometry import perpendicular_basis, twist, unit
@@ -77,8 +77,7 @@ class TrocarTask:
         positive(fail, "task.tolerance", self.tolerance, upper=0.01)
         positive(fail, "task.path_radius", self.path_radius, upper=0.1)
         positive(fail, "task.path_period", self.path_period)
-        if not (isinstance(self.depth_amplitude, (int, float)) and self.depth_amplitude >= 0):
-            fail("task.depth_amplitude", f"must be a number ≥ 0; got {self.depth_amplitude!r}")
+        non_negative(fail, "task.depth_amplitude", self.depth_amplitude, upper=0.1)
         positive(fail, "task.steer_gain", self.steer_gain, upper=1000.0)
         positive(fail, "task.shaft_length", self.shaft_length, upper=1.0)
         vector(fail, "task.entry_direction", self.entry_direction, nonzero=True)
