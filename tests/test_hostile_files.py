@@ -128,6 +128,17 @@ REFUSED_ON_LOAD = [
         "task: !TrocarTask {depth_amplitude: 1.0e308}\n",
         "field 'task.depth_amplitude': must be ≤ 0.1; got 1e+308",
     ),
+    (
+        "path_period_tiny",
+        "task_frames: [{name: tool_tip, frame: tool_tip}]\n"
+        "task: !TrocarTask {path_period: 1.0e-300}\n",
+        "field 'task.path_period': must be ≥ 1e-05",  # before: every tick held, non-finite
+    ),
+    (
+        "reverse_period_tiny",
+        TIP + f"task: !FixtureListTask {{fixtures: [{FIXTURE}], reverse_period: 1.0e-300}}\n",
+        "field 'task.reverse_period': must be 0 (never) or ≥ 1e-05",
+    ),
     # Positive but so short that the run would step without end (a fuzzed run hung).
     ("period_tiny", "control_period: 1.0e-300\n", "field 'control_period': must be ≥ 1e-05"),
     ("time_step_tiny", "plant: {time_step: 1.0e-9}\n", "field 'plant.time_step': must be ≥ 1e-06"),

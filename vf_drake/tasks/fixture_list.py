@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import non_negative, task_frame, vector
+from vf_drake.checks import MIN_PERIOD, non_negative, task_frame, vector
 from vf_drake.fixture_config import BuildFixture, FixtureConfig
 from vf_drake.problem import Phase
 from vf_drake.tasks.base import Task
@@ -40,6 +40,11 @@ class FixtureListTask:
         vector(fail, "task.velocity", self.velocity)
         vector(fail, "task.angular_velocity", self.angular_velocity)
         non_negative(fail, "task.reverse_period", self.reverse_period)
+        if 0 < self.reverse_period < MIN_PERIOD:  # 1e-300 s: the intent reverses every tick
+            fail(
+                "task.reverse_period",
+                f"must be 0 (never) or ≥ {MIN_PERIOD:g}; got {self.reverse_period!r}",
+            )
 
 
 class FixtureList(Task):

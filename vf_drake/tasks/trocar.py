@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vf_drake.checks import non_negative, positive, task_frame, vector
+from vf_drake.checks import MIN_PERIOD, non_negative, positive, task_frame, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import FollowInput, PassThroughPoint
 from vf_drake.geometry import perpendicular_basis, twist, unit
@@ -76,7 +76,7 @@ class TrocarTask:
         vector(fail, "task.port", self.port)
         positive(fail, "task.tolerance", self.tolerance, upper=0.01)
         positive(fail, "task.path_radius", self.path_radius, upper=0.1)
-        positive(fail, "task.path_period", self.path_period)
+        positive(fail, "task.path_period", self.path_period, least=MIN_PERIOD)
         non_negative(fail, "task.depth_amplitude", self.depth_amplitude, upper=0.1)
         positive(fail, "task.steer_gain", self.steer_gain, upper=1000.0)
         positive(fail, "task.shaft_length", self.shaft_length, upper=1.0)

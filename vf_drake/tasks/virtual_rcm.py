@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RigidTransform
 
-from vf_drake.checks import positive, task_frame, vector
+from vf_drake.checks import MIN_PERIOD, positive, task_frame, vector
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import RotateAroundLine, StayOnPoint
 from vf_drake.geometry import angle_between, perpendicular_basis, twist, unit
@@ -77,7 +77,7 @@ class VirtualRcmTask:
         positive(fail, "task.cone_angle_deg", self.cone_angle_deg, upper=89.0)
         positive(fail, "task.tolerance", self.tolerance, upper=0.01)
         positive(fail, "task.tolerance_deg", self.tolerance_deg, upper=10.0)
-        positive(fail, "task.sweep_period", self.sweep_period)
+        positive(fail, "task.sweep_period", self.sweep_period, least=MIN_PERIOD)
         positive(fail, "task.shaft_point", self.shaft_point, upper=1.0)
         if self.start not in START_CHOICES:
             fail("task.start", f"must be {format_choices(START_CHOICES)}; got {self.start!r}")
