@@ -217,15 +217,9 @@ class VirtualFixtureController(LeafSystem):
         q = self._state_port.Eval(context)[: self._n]
         if not np.all(np.isfinite(q)):
             raise FixtureError("the initial robot state is not finite")
-        limits = self.problem.joint_limits
-        joint = limits.overrun(q, self.problem.safety.max_limit_overrun)
-        if joint is not None:  # the first command (a hold) would send the robot there
-            raise FixtureError(
-                f"the initial robot state is out of range: joint '{limits.names[joint]}' reads "
-                f"{q[joint]:.6g}, beyond its limits [{limits.lower[joint]:.6g}, "
-                f"{limits.upper[joint]:.6g}] by more than "
-                f"{self.problem.safety.max_limit_overrun:.0%} of its range"
-            )
+        overrun = self.problem.joint_limits.overrun(q, self.problem.safety.max_limit_overrun)
+        if overrun is not None:  # the first command (a hold) would send the robot there
+            raise FixtureError(f"the initial robot state is out of range: {overrun}")
         state.get_mutable_discrete_state(self._command_state).set_value(
             np.concatenate((q, np.zeros(self._n)))
         )

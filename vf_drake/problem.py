@@ -258,15 +258,9 @@ class VirtualFixtureProblem:
             finite_positive(period, "the period", "s")
         if not math.isfinite(float(q.sum())):
             return self._Held(Status.NON_FINITE, "the measured joint positions are not finite")
-        joint = self.joint_limits.overrun(q, self.safety.max_limit_overrun)
-        if joint is not None:
-            limits = self.joint_limits
-            return self._Held(
-                Status.STATE_OUT_OF_RANGE,
-                f"joint '{limits.names[joint]}' reads {q[joint]:.6g}, beyond its limits "
-                f"[{limits.lower[joint]:.6g}, {limits.upper[joint]:.6g}] by more than "
-                f"{self.safety.max_limit_overrun:.0%} of its range: an encoder fault",
-            )
+        overrun = self.joint_limits.overrun(q, self.safety.max_limit_overrun)
+        if overrun is not None:
+            return self._Held(Status.STATE_OUT_OF_RANGE, f"{overrun}: an encoder fault")
         kinematics = self._kinematics(q, phase)
         V_user = np.asarray(V_user, dtype=float)
         if V_user.shape != (6,):
