@@ -206,3 +206,74 @@ def test_a_damped_approach_keeps_a_dynamic_robot_above_the_plane(tmp_path):
     assert abs(height[-1]) < 1e-5  # still pushed down onto the plane in 0.4 s
     assert result.metrics["errors"]["fixture.floor"]["max"] < 1e-4  # mm: against 0.028
     assert result.metrics["beyond_tolerance"] == {}  # within the solver's 1 µm slack
+
+
+def _three_joint_urdf(transmissions) -> str:
+    """A 3-joint arm (revolute, prismatic, revolute) in URDF, with a ``<transmission>`` for
+    each joint of ``transmissions``, in that order."""
+    inertial = (
+        '<inertial><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0"'
+        ' ixz="0" iyz="0"/></inertial>'
+    )
+    chain = [
+        ("j1", "revolute", "0 0 1"),
+        ("j2", "prismatic", "1 0 0"),
+        ("j3", "revolute", "0 1 0"),
+    ]
+    parts = ['<robot name="users_arm">', f'<link name="base">{inertial}</link>']
+    for i, (name, kind, axis) in enumerate(chain, start=1):
+        parent = "base" if i == 1 else f"l{i - 1}"
+        parts.append(f'<link name="l{i}">{inertial}</link>')
+        parts.append(
+            f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="l{i}"/>'
+            f'<origin xyz="0 0 0.1"/><axis xyz="{axis}"/>'
+            '<limit lower="-0.5" upper="0.5" velocity="0.5" effort="50"/></joint>'
+        )
+    parts.append(
+        '<link name="flange"/><joint name="flange_weld" type="fixed"><parent link="l3"/>'
+        '<child link="flange"/><origin xyz="0 0 0.1"/></joint>'
+    )
+    parts += [
+        f'<transmission name="t_{joint}"><type>transmission_interface/SimpleTransmission</type>'
+        f'<joint name="{joint}"/><actuator name="motor_{joint}"/></transmission>'
+        for joint in transmissions
+    ]
+    return "\n".join([*parts, "</robot>"])
+
+
+@pytest.mark.parametrize(
+    "transmissions",
+    [("j3", "j2", "j1"), ("j3", "j1"), ()],
+    ids=["actuators in reverse order", "a joint without actuator", "no actuators"],
+)
+def test_a_users_urdf_runs_on_the_dynamic_plant_whatever_its_actuators(tmp_path, transmissions):
+    """The servo's set-point reaches each joint whatever the URDF's ``<transmission>`` order
+    (the plant takes it in the actuators' order), and a joint without one gets one. Before, the
+    reversed order drove j1 toward j3's set-point (held as a state jump on the first tick), and
+    a missing actuator failed to build."""
+    (tmp_path / "users_arm.urdf").write_text(_three_joint_urdf(transmissions))
+    path = tmp_path / "users_arm.yaml"
+    path.write_text(
+        """
+        robot:
+          model: users_arm.urdf
+          base_frame: base
+          flange_frame: flange
+          initial_positions: {j1: 0.2, j2: -0.1, j3: 0.3}
+        tool: {model: ""}
+        task_frames: [{name: tip, frame: flange}]
+        task: !FixtureListTask
+          fixtures:
+            - {type: StayAbovePlane, name: floor, frame: tip, point: [0, 0, -1], normal: [0, 0, 1]}
+          velocity: [0.01, 0.01, 0.0]
+        input: {source: script}
+        plant: {mode: dynamic, gravity_compensation: true}
+        duration: 0.3
+        """
+    )
+    log = RunScenario(LoadScenario(path), progress=False).logs[0]
+    assert np.all(log.status[:, 0] == 0), "no tick held"
+    moved = np.ptp(log.q, axis=0)
+    assert np.all(moved[[0, 2]] > 1e-3), moved  # the push turns both revolute joints
+    lag = np.max(np.abs(log.q - log.q_cmd), axis=0)
+    assert np.all(lag < 2e-3), lag

@@ -51,6 +51,10 @@ BAD_FILES = [
         "field 'control_period': must be a finite number > 0; got -0.001",
     ),
     ("control_period: .nan\n", "field 'control_period': must be a finite number > 0; got nan"),
+    (
+        "control_period: 0.001\nplant: {time_step: 0.01}\n",
+        "field 'plant.time_step': 0.01 s is longer than control_period (0.001 s)",
+    ),
     ("duration: 1.0e12\n", "field 'duration': must be ≤ 86400; got 1000000000000.0"),
     ("trials: 0\n", "field 'trials': must be an integer from 1 to 1000; got 0"),
     ("robto: {}\n", "field 'robto': unknown field of Scenario; valid choices: 'name'"),

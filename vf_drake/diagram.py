@@ -25,7 +25,12 @@ from pydrake.geometry import (
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    MatrixGain,
+    Multiplexer,
+)
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.clearance.config import AddToPhases, BuildKeepClear
@@ -329,19 +334,11 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
 
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.plant.time_step)
     plant.set_name("plant")
-    scene = AddScene(plant, scenario, scene_graph=scene_graph)
+    scene = AddScene(plant, scenario, scene_graph=scene_graph, actuate_every_joint=True)
     _RemoveSimulatedContact(plant, scene_graph, scene, scenario.plant.self_contact)
-    gains = scenario.plant.pd
-    for index in plant.GetJointActuatorIndices(scene.robot):
-        actuator = plant.get_joint_actuator(index)
-        prismatic = actuator.joint().type_name() == "prismatic"
-        actuator.set_controller_gains(
-            PdControllerGains(
-                p=gains.prismatic_kp if prismatic else gains.revolute_kp,
-                d=gains.prismatic_kd if prismatic else gains.revolute_kd,
-            )
-        )
-    builder.Connect(command_port, plant.get_desired_state_input_port(scene.robot))
+    for instance in (scene.robot, scene.tool):
+        if instance is not None:
+            _AddServo(builder, plant, instance, command_port, scenario.plant.pd)
     feedforward = AddServoFeedforward(
         builder,
         plant,
@@ -351,6 +348,32 @@ def AddSimulatedRobot(builder, scenario, command_port, n: int):
     )
     builder.Connect(feedforward, plant.get_actuation_input_port())
     return plant.get_state_output_port(), scene_graph, plant
+
+
+def _AddServo(builder, plant, instance, command_port, gains) -> None:
+    """The PD servo of ``instance``'s actuators, driven by the set-point [q_d; v_d] of every
+    joint (the plant's position order).
+
+    The instance's desired-state port takes its actuated joints in the actuators' order, which
+    a URDF's ``<transmission>`` list sets and need not be the joints' order; a selector matrix
+    picks each actuator's joint out of the set-point.
+    """
+    actuators = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(instance)]
+    if not actuators:
+        return
+    for actuator in actuators:
+        prismatic = actuator.joint().type_name() == "prismatic"
+        actuator.set_controller_gains(
+            PdControllerGains(
+                p=gains.prismatic_kp if prismatic else gains.revolute_kp,
+                d=gains.prismatic_kd if prismatic else gains.revolute_kd,
+            )
+        )
+    selector = plant.MakeStateSelectorMatrix([a.joint().index() for a in actuators])
+    name = plant.GetModelInstanceName(instance)
+    pick = builder.AddNamedSystem(f"servo_setpoint.{name}", MatrixGain(selector))
+    builder.Connect(command_port, pick.get_input_port())
+    builder.Connect(pick.get_output_port(), plant.get_desired_state_input_port(instance))
 
 
 def _RemoveSimulatedContact(plant, scene_graph, scene, self_contact: bool):

@@ -293,6 +293,15 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     positive(fail, "duration", scenario.duration, upper=24 * 3600.0)
     # The plant may step finer than the controller ticks, down to a microsecond.
     positive(fail, "plant.time_step", scenario.plant.time_step, upper=0.1, least=1e-6)
+    if scenario.plant.time_step > scenario.control_period:
+        # A servo slower than the controller reads one stale state for several ticks and drops
+        # all commands but one of them.
+        fail(
+            "plant.time_step",
+            f"{scenario.plant.time_step:g} s is longer than control_period "
+            f"({scenario.control_period:g} s); the plant (the robot's servo) must step at least "
+            "as often as the controller ticks",
+        )
     if scenario.plant.mode not in PLANT_MODES:
         fail("plant.mode", f"must be {format_choices(PLANT_MODES)}; got {scenario.plant.mode!r}")
     non_negative(fail, "plant.state_timeout", scenario.plant.state_timeout, upper=1.0)

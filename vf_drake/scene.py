@@ -97,7 +97,13 @@ def _naming_the_file(function):
 
 
 @_naming_the_file
-def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None = None) -> Scene:
+def AddScene(
+    plant: MultibodyPlant,
+    scenario,
+    *,
+    scene_graph: SceneGraph | None = None,
+    actuate_every_joint: bool = False,
+) -> Scene:
     """Adds the scenario's robot, tool and phantoms to ``plant``, welds them, and finalizes.
 
     Args:
@@ -105,6 +111,10 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
         scenario: The scenario whose models to add.
         scene_graph: The plant's SceneGraph. Given, the scene's collision geometry is checked
             for half-spaces that SceneGraph would move (see ``MovingHalfSpaces``).
+        actuate_every_joint: Give each robot or tool joint that has no actuator one (no effort
+            limit), named ``JOINT_servo``: a URDF without ``<transmission>`` or an SDFormat
+            joint without ``<effort>`` has none, and the simulated robot must servo every joint
+            the controller commands.
 
     Raises:
         ModelError: A model file does not parse, a named frame or body is missing, or a model
@@ -149,6 +159,8 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
                 "remove one of the two"
             )
         phantoms[key] = instance
+    if actuate_every_joint:
+        _AddMissingActuators(plant, [robot] + ([] if tool is None else [tool]))
     plant.Finalize()
     if scene_graph is not None and (moving := MovingHalfSpaces(scene_graph.model_inspector())):
         raise ModelError(MovingHalfSpaceMessage(moving))
@@ -160,6 +172,19 @@ def AddScene(plant: MultibodyPlant, scenario, *, scene_graph: SceneGraph | None 
                 f"valid choices: {format_choices(known)}"
             )
     return Scene(plant, robot, tool, phantoms)
+
+
+def _AddMissingActuators(plant: MultibodyPlant, instances) -> None:
+    """An actuator (no effort limit) on each moving joint of ``instances`` that has none."""
+    actuated = {
+        plant.get_joint_actuator(index).joint().index()
+        for index in plant.GetJointActuatorIndices()
+    }
+    for instance in instances:
+        for index in plant.GetJointIndices(instance):
+            joint = plant.get_joint(index)
+            if joint.num_velocities() and index not in actuated:
+                plant.AddJointActuator(f"{joint.name()}_servo", joint)
 
 
 @_naming_the_file
