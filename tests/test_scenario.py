@@ -152,6 +152,36 @@ def test_a_users_own_robot_file_loads_by_path_with_frames_by_name(tmp_path):
     assert "tip" in model.task_frames
 
 
+def test_a_joint_left_at_a_default_outside_its_limits_is_refused(tmp_path):
+    from vf_drake.diagram import MakeControlModel
+
+    weld = '<joint name="weld" type="fixed"><parent>world</parent><child>link0</child></joint>'
+    limits = "<lower>-0.1</lower><upper>0.3</upper>"
+    sdf = mixed_arm_sdf().replace(weld, "")
+    assert limits in sdf
+    (tmp_path / "my_arm.sdf").write_text(sdf.replace(limits, limits.replace("-0.1", "0.02")))
+    path = _write(
+        tmp_path,
+        """
+        robot:
+          model: my_arm.sdf
+          base_frame: link0
+          flange_frame: tool
+          initial_positions: {j1: 0.3, j3: 0.4}
+        tool: {model: ""}
+        task_frames: [{name: tip, frame: tool}]
+        task: !FixtureListTask
+          fixtures: [{type: StayOnPoint, name: hold, frame: tip}]
+        """,
+    )
+    # j2 (a stage from 0.02 m) is not set, so it would start at the model's default, 0.
+    with pytest.raises(
+        ScenarioError,
+        match=r"outside the joints' limits \(j2 at 0, limits \[0.02, 0.3\]\)",
+    ):
+        MakeControlModel(LoadScenario(path))
+
+
 def test_unknown_joint_lists_the_valid_names(tmp_path):
     from vf_drake.diagram import MakeControlModel
 

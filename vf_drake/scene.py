@@ -192,8 +192,8 @@ def InitialPositions(plant: MultibodyPlant, scenario) -> np.ndarray:
     """Returns q0 (rad or m): the plant's default positions with the scenario's overrides.
 
     Raises:
-        ScenarioError: An unknown joint name (the valid names are listed) or a value outside
-            the joint's limits.
+        ScenarioError: An unknown joint name (the valid names are listed), a value outside
+            the joint's limits, or a joint left at a default position outside them.
     """
     names = joint_names(plant)
     q0 = plant.GetDefaultPositions().copy()
@@ -212,6 +212,16 @@ def InitialPositions(plant: MultibodyPlant, scenario) -> np.ndarray:
                 f"limits [{lower[i]:g}, {upper[i]:g}]"
             )
         q0[i] = value
+    outside = [
+        f"{names[i]} at {q0[i]:g}, limits [{lower[i]:g}, {upper[i]:g}]"
+        for i in np.flatnonzero(~((lower <= q0) & (q0 <= upper)))
+    ]
+    if outside:
+        # A joint the file leaves unset starts at the model's default position (often 0).
+        raise ScenarioError(
+            "field 'robot.initial_positions': the model's default positions are outside the "
+            f"joints' limits ({'; '.join(outside)}); set them in robot.initial_positions"
+        )
     return q0
 
 
