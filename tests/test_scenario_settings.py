@@ -83,3 +83,15 @@ def test_the_cli_applies_settings_and_checks_their_ranges(tmp_path, capsys):
     assert "field 'task.cone_angle_deg': must be a finite number > 0" in capsys.readouterr().err
     assert main(["robot-driver", "virtual_rcm", "--set", "plant.time_step=0"]) == 2
     assert "field 'plant.time_step': must be a finite number > 0" in capsys.readouterr().err
+
+
+def test_settings_may_fix_fields_checked_together(tmp_path, capsys):
+    """The file, the options and the settings are checked once, together: a faster control
+    period needs a plant time step no longer than it, and ``--set`` may give that."""
+    log = tmp_path / "log.npz"
+    argv = ["simulate", "virtual_rcm", "--quiet", "--duration", "0.01", "--control-period"]
+    assert main([*argv, "0.0005", "--log", str(log)]) == 2
+    assert "(e.g. --set plant.time_step=0.0005)" in capsys.readouterr().err
+    assert main([*argv, "0.0005", "--set", "plant.time_step=0.0005", "--log", str(log)]) == 0
+    (trial,) = LoadLogs(log)
+    assert np.diff(trial.t)[-1] == pytest.approx(0.0005)

@@ -111,19 +111,6 @@ def _AddSetArgument(parser) -> None:
     )
 
 
-def _Loaded(path, settings, **overrides):
-    """The scenario file with the command line's overrides and ``--set`` settings, checked."""
-    from vf_drake.scenario import CheckScenario, LoadScenario
-    from vf_drake.scenario_settings import ApplySetting
-
-    scenario = LoadScenario(path, **overrides)
-    if settings:
-        for setting in settings:
-            scenario = ApplySetting(scenario, setting)
-        CheckScenario(scenario, origin=str(path))
-    return scenario
-
-
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -155,12 +142,13 @@ def ScenarioPath(name: str) -> Path:
 
 def _simulate(args) -> int:
     from vf_drake.metrics import FormatMetrics
+    from vf_drake.scenario import LoadScenario
     from vf_drake.simulation import Kinematics, RunScenario
 
     path = ScenarioPath(args.scenario)
-    scenario = _Loaded(
+    scenario = LoadScenario(
         path,
-        args.set,
+        settings=args.set,
         duration=args.duration,
         control_period=args.control_period,
         trials=args.trials,
@@ -252,8 +240,9 @@ def _SetLcmUrl(scenario, url) -> None:
 
 def _robot_driver(args) -> int:
     from vf_drake.robot_driver import RunRobotDriver
+    from vf_drake.scenario import LoadScenario
 
-    scenario = _Loaded(ScenarioPath(args.scenario), args.set)
+    scenario = LoadScenario(ScenarioPath(args.scenario), settings=args.set)
     _SetLcmUrl(scenario, args.lcm_url)
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration must be > 0 s; got {args.duration:g}")

@@ -232,11 +232,14 @@ def ScenarioFolder(scenario) -> Path:
     return Path(source).parent if source else Path.cwd()
 
 
-def LoadScenario(path, **overrides) -> Scenario:
+def LoadScenario(path, *, settings=(), **overrides) -> Scenario:
     """Loads and checks a scenario file.
 
     Args:
         path: The YAML file.
+        settings: ``FIELD=VALUE`` strings (the CLI's ``--set``), applied after the overrides;
+            the result is checked once, so that settings may change fields checked together
+            (e.g. ``plant.time_step`` with the control period).
         **overrides: Top-level fields to replace after loading (e.g. ``duration=1.0``).
 
     Raises:
@@ -264,6 +267,11 @@ def LoadScenario(path, **overrides) -> Scenario:
     for key, value in overrides.items():
         if value is not None:
             setattr(scenario, key, value)
+    if settings:
+        from vf_drake.scenario_settings import ApplySetting
+
+        for setting in settings:
+            scenario = ApplySetting(scenario, setting)
     CheckScenario(scenario, origin=str(path))
     return scenario
 
@@ -300,7 +308,8 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
             "plant.time_step",
             f"{scenario.plant.time_step:g} s is longer than control_period "
             f"({scenario.control_period:g} s); the plant (the robot's servo) must step at least "
-            "as often as the controller ticks",
+            "as often as the controller ticks (e.g. --set "
+            f"plant.time_step={scenario.control_period:g})",
         )
     if scenario.plant.mode not in PLANT_MODES:
         fail("plant.mode", f"must be {format_choices(PLANT_MODES)}; got {scenario.plant.mode!r}")
