@@ -8,6 +8,7 @@ raise a :class:`~vf_drake.errors.VfDrakeError` whose message is one line naming 
 the field), and ``vf-drake simulate`` must print that line alone and exit with status 2.
 """
 
+import logging
 import subprocess
 import sys
 import textwrap
@@ -367,9 +368,32 @@ STATIC_BOX = (
     "<link name='top'><collision name='box'><geometry><box><size>0.1 0.1 0.1</size></box>"
     "</geometry></collision></link></model></sdf>"
 )
+#: A tetrahedron whose last face names a vertex it does not have: Drake 1.51's parser warns,
+#: then fails an internal check, which pydrake raises as SystemExit.
+BAD_FACE_OBJ = "v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 9\n"
+MESH_PHANTOM = (
+    "<sdf version='1.9'><model name='lump'><link name='lump'><collision name='c'><geometry>"
+    "<mesh><uri>{}</uri></mesh></geometry></collision></link></model></sdf>"
+)
+MESH_TOOL_URDF = (
+    "<robot name='tool'><link name='tool'><collision><geometry>"
+    "<mesh filename='meshes/bad_face.obj'/></geometry></collision></link></robot>"
+)
 
 #: (id, {model file name: text}, scenario text, the field the message must name).
 REFUSED_ON_BUILD = [
+    (
+        "obj_face_beyond_its_vertices",
+        {"bad_face.obj": BAD_FACE_OBJ, "lump.sdf": MESH_PHANTOM.format("bad_face.obj")},
+        "phantoms: {lump: {model: lump.sdf}}\n" + TASK,
+        "phantoms.lump.model: 'lump.sdf' does not load: warning: Warning while parsing OBJ",
+    ),
+    (
+        "urdf_obj_face_beyond_its_vertices",
+        {"meshes/bad_face.obj": BAD_FACE_OBJ, "tool.urdf": MESH_TOOL_URDF},
+        "tool: {model: tool.urdf}\n" + TASK,
+        "bad_face.obj' : Vertex indices out of bounds (line 8.)",
+    ),
     ("broken_sdf", {"robot.sdf": BROKEN_SDF}, "robot: {model: robot.sdf}\n" + TASK, "robot.model"),
     (
         "not_a_model",
@@ -480,6 +504,7 @@ REFUSED_ON_BUILD = [
 
 def _scene_files(tmp_path, models, scenario_text):
     for name, text in models.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
         (tmp_path / name).write_text(text)
     return _write(tmp_path, scenario_text)
 
@@ -498,6 +523,20 @@ def test_broken_models_and_missing_frames_are_refused_when_built(tmp_path, model
     # The library names the file for every scene error (the CLI, below, for every error).
     if isinstance(info.value, ModelError) or "initial_positions" in expected:
         assert message.startswith(f"{path.resolve()}: "), message
+
+
+def test_what_drake_warns_of_while_a_model_loads_still_reaches_its_log(tmp_path, caplog):
+    """The parser's log is held while a model loads (to name the cause if it fails), then
+    passed on: here a face of two vertices, which tinyobjloader skips."""
+    degenerate = BAD_FACE_OBJ.replace("f 2 3 9", "f 2 3")
+    path = _scene_files(
+        tmp_path,
+        {"two.obj": degenerate, "lump.sdf": MESH_PHANTOM.format("two.obj")},
+        "phantoms: {lump: {model: lump.sdf}}\n" + TASK,
+    )
+    with caplog.at_level(logging.WARNING, logger="drake"):
+        BuildSimulation(LoadScenario(path))
+    assert any("Degenerated face" in r.getMessage() for r in caplog.records), caplog.records
 
 
 def test_a_static_phantom_without_a_pose_stays_where_its_file_puts_it(tmp_path):

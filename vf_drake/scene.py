@@ -5,7 +5,9 @@ kinematics and geometry queries), the visualised kinematic robot, and the dynami
 so their joints are the same joints in the same order.
 """
 
+import contextlib
 import functools
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -227,14 +229,40 @@ def InitialPositions(plant: MultibodyPlant, scenario) -> np.ndarray:
 
 def _add_model(parser, ref: str, base: Path, field: str):
     path = model_path(ref, base)
-    try:
-        instances = parser.AddModels(file_name=str(path))
-    except RuntimeError as e:
-        message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ModelError(f"{field}: '{ref}' does not load: {message}") from None
+    with _HeldDrakeLog() as log:
+        try:
+            instances = parser.AddModels(file_name=str(path))
+        except RuntimeError as e:
+            message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ModelError(f"{field}: '{ref}' does not load: {message}") from None
+        except SystemExit as e:
+            # pydrake raises SystemExit where Drake fails an internal check: e.g. on an OBJ
+            # face that names a vertex the file lacks, of which the parser had warned.
+            warned = [r.getMessage() for r in log if r.levelno >= logging.WARNING]
+            reason = " ".join(" ".join(dict.fromkeys(warned or [str(e)])).split())
+            raise ModelError(f"{field}: '{ref}' does not load: {reason}") from None
     if not instances:
         raise ModelError(f"{field}: '{ref}' holds no model")
     return instances[0]
+
+
+@contextlib.contextmanager
+def _HeldDrakeLog():
+    """Holds what Drake logs while the block runs (the list of records it yields): passed on
+    to the log when the block completes, dropped when it raises (its error then says it)."""
+    records = []
+    handler = logging.Handler()
+    handler.emit = records.append
+    logger = logging.getLogger("drake")
+    propagate, logger.propagate = logger.propagate, False
+    logger.addHandler(handler)
+    try:
+        yield records
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+    for record in records:
+        logger.handle(record)
 
 
 def _welded_to_world(plant, instance) -> bool:
