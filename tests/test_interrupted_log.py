@@ -7,6 +7,7 @@ real ``vf-drake`` process (exit status 130). Every time, ``--log`` loads with ev
 simulated before the interruption, in order, and says it was interrupted.
 """
 
+import re
 import signal
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from pydrake.systems.framework import LeafSystem
 import vf_drake.diagram as diagram_module
 import vf_drake.simulation as simulation_module
 from vf_drake.cli import DIAGRAMS_DIR, main
+from vf_drake.errors import SimulationError
 from vf_drake.logs import ARRAYS, LoadLogs
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
@@ -179,3 +181,40 @@ def test_a_real_sigint_leaves_a_readable_log(tmp_path):
     assert 100 < trial.ticks < 60_000
     np.testing.assert_allclose(trial.t, np.arange(trial.ticks) * H, atol=1e-9)
     assert np.all(np.isfinite(trial.q))
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_diverging_plant_stops_the_run_with_one_line_and_keeps_its_ticks(tmp_path, jobs):
+    """A robot model with link_4's centre of mass 1000 km away: the dynamic plant's solver
+    (SAP) fails to converge within a few steps, and Drake raises. The run stops with one line
+    saying when and why, the log keeps the ticks simulated, and the CLI exits 2."""
+    arm = (DIAGRAMS_DIR.parent / "models/serial_arm/serial_arm.sdf").read_text()
+    inertial = "<inertial>\n        <pose>0 0 0.0443 0 0 0</pose>"
+    assert arm.count(inertial) == 1
+    (tmp_path / "far_mass.sdf").write_text(
+        arm.replace(inertial, inertial.replace("0 0 0.0", "-1e6 0 0.0"))
+    )
+    scenario = LoadScenario(DIAGRAMS_DIR / "trocar.yaml", duration=0.1)
+    scenario.robot.model = str(tmp_path / "far_mass.sdf")
+    log = tmp_path / "run.npz"
+    with pytest.raises(SimulationError) as info:
+        RunScenario(scenario, trials=jobs, jobs=jobs, log_path=str(log), progress=False)
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert re.match(r"trial (\d) \(seed \1\) stopped at t = ", message), message  # either one
+    assert "The SAP solver failed to converge" in message and "masses, inertias" in message
+    for trial in LoadLogs(log):
+        assert trial.meta["interrupted"] == "RuntimeError" and 1 <= trial.ticks < 100
+    assert (
+        main(
+            [
+                "simulate",
+                "trocar",
+                "--set",
+                f"robot.model={scenario.robot.model}",
+                "--duration",
+                "0.1",
+            ]
+        )
+        == 2
+    )

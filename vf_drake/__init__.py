@@ -14,6 +14,7 @@ from vf_drake.errors import (
     FixtureError,
     ModelError,
     ScenarioError,
+    SimulationError,
     SolverError,
     VfDrakeError,
 )
@@ -55,6 +56,7 @@ __all__ = [
     "RotateAroundLine",
     "SafetyLimits",
     "ScenarioError",
+    "SimulationError",
     "SolverError",
     "Status",
     "StayAbovePlane",

@@ -26,6 +26,11 @@ class ScenarioError(VfDrakeError, ValueError):
     """A scenario file or value is malformed; the message names the file and the field."""
 
 
+class SimulationError(VfDrakeError, RuntimeError):
+    """A simulation stopped before its end because Drake raised while stepping it (e.g. the
+    dynamic plant's solver diverged); the ticks simulated so far are kept."""
+
+
 def format_choices(choices) -> str:
     """Returns ``'a', 'b' or 'c'`` for an error message listing valid choices."""
     quoted = [f"'{c}'" for c in choices]

@@ -20,7 +20,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 
 from vf_drake.diagram import BuildSimulation
-from vf_drake.errors import ScenarioError
+from vf_drake.errors import ScenarioError, SimulationError, VfDrakeError
 from vf_drake.kinematics import TaskFrameEvaluator, checked_positions, joint_names
 from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
@@ -143,6 +143,11 @@ def RunScenario(
                 log = _RunTrial(sim, scenario, seed + k, bar, view, record, realtime_rate)
             except _InterruptedError as e:
                 logs.append(e.log)
+                if _SteppingFailure(e.__cause__):
+                    raise SimulationError(
+                        f"trial {k} (seed {seed + k}) "
+                        f"{_StoppedBecause(e.__cause__, scenario, e.log)}"
+                    ) from e.__cause__
                 raise e.__cause__ from None
             logs.append(log)
             wall.append(time.perf_counter() - start)
@@ -222,7 +227,7 @@ def _RunInProcesses(scenario, seed, input_source, trials, jobs, bar, logs, wall)
                 log, seconds, failure = future.result()
                 done[k] = (log, seconds)
                 if failure:
-                    raise RuntimeError(f"trial {k} (seed {seed + k}) failed: {failure}")
+                    raise SimulationError(f"trial {k} (seed {seed + k}) {failure}")
                 if bar is not None:
                     bar.update(scenario.duration)
     finally:
@@ -243,8 +248,34 @@ def _TrialInProcess(scenario_yaml: str, source_path: str, seed: int, input_sourc
     try:
         log = _RunTrial(sim, scenario, seed, None, None, None, 0.0)
     except _InterruptedError as e:  # the partial log, and what stopped it
-        return e.log, time.perf_counter() - start, f"{type(e.__cause__).__name__}: {e.__cause__}"
+        cause = e.__cause__
+        failure = (
+            _StoppedBecause(cause, scenario, e.log)
+            if _SteppingFailure(cause)
+            else f"failed: {type(cause).__name__}: {cause}"
+        )
+        return e.log, time.perf_counter() - start, failure
     return log, time.perf_counter() - start, ""
+
+
+def _SteppingFailure(error) -> bool:
+    """Whether ``error`` is Drake's, raised while stepping (a C++ exception reaches Python as a
+    RuntimeError), rather than an interruption or a fault of vf_drake's own."""
+    return isinstance(error, RuntimeError) and not isinstance(error, VfDrakeError)
+
+
+def _StoppedBecause(error, scenario, log) -> str:
+    """One line: when the trial stopped and Drake's reason (its first sentence)."""
+    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    reason = reason.split(". ")[0].rstrip(".")
+    t = float(log.t[-1]) if len(log.t) else 0.0
+    hint = ""
+    if scenario.plant.mode == "dynamic":
+        hint = (
+            " (the dynamic plant: check the robot and tool models' masses, inertias and "
+            "damping, and plant.pd and plant.time_step)"
+        )
+    return f"stopped at t = {t:.6g} s: {reason}{hint}"
 
 
 def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> TrialLog:
