@@ -120,6 +120,9 @@ def test_unwritable_outputs_are_refused_before_the_run(tmp_path, capsys):
     assert "argument --log: cannot make" in capsys.readouterr().err
     assert main(["bench", "--quick", "--json", str(tmp_path)]) == 2  # refused before measuring
     assert f"argument --json: cannot write {tmp_path}" in capsys.readouterr().err
+    # A folder that takes no new file, whatever its permission bits say (and to root too).
+    assert main(["bench", "--quick", "--json", "/proc/bench.json"]) == 2
+    assert "argument --json: cannot write /proc/bench.json" in capsys.readouterr().err
     # A new folder is made; the figure's extension may be in capitals.
     figure = tmp_path / "new" / "folder" / "fig.PNG"
     assert main([*argv, "--plot", str(figure)]) == 0

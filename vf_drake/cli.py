@@ -7,9 +7,9 @@ line and exit with status 2; they never print a traceback.
 import argparse
 import difflib
 import json
-import os
 import signal
 import sys
+import tempfile
 from pathlib import Path
 
 from vf_drake.errors import ScenarioError, VfDrakeError, format_choices
@@ -221,8 +221,13 @@ def _CheckWritable(option: str, value: str | None) -> None:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ScenarioError(f"argument {option}: cannot make {folder}: {e.strerror}") from None
-    if Path(value).is_dir() or not os.access(folder, os.W_OK):
-        raise ScenarioError(f"argument {option}: cannot write {value}")
+    if Path(value).is_dir():
+        raise ScenarioError(f"argument {option}: cannot write {value}: it is a folder")
+    try:  # a file made and removed: permission bits do not bind root, nor say /proc is read-only
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        raise ScenarioError(f"argument {option}: cannot write {value}: {e.strerror}") from None
 
 
 def _SetLcmUrl(scenario, url) -> None:
