@@ -20,7 +20,7 @@ from pydrake.systems.framework import LeafSystem
 import vf_drake.diagram as diagram_module
 import vf_drake.simulation as simulation_module
 from vf_drake.cli import DIAGRAMS_DIR, main
-from vf_drake.errors import SimulationError
+from vf_drake.errors import ScenarioError, SimulationError
 from vf_drake.logs import ARRAYS, LoadLogs
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
@@ -218,3 +218,12 @@ def test_a_diverging_plant_stops_the_run_with_one_line_and_keeps_its_ticks(tmp_p
         )
         == 2
     )
+
+
+def test_an_unwritable_log_path_is_refused_before_the_run(monkeypatch):
+    """Through the library as through the CLI: a run whose log cannot be written would lose
+    it after simulating every trial."""
+    completed = _interrupt_tick(monkeypatch, 10**9, RuntimeError("never"))
+    with pytest.raises(ScenarioError, match=r"log_path: cannot write /proc/run\.npz"):
+        RunScenario(_scenario(duration=0.05), log_path="/proc/run.npz", progress=False)
+    assert completed == [], "refused before the first trial was built"

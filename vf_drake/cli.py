@@ -9,11 +9,11 @@ import difflib
 import json
 import signal
 import sys
-import tempfile
 from pathlib import Path
 
 from vf_drake.errors import ScenarioError, VfDrakeError, format_choices
 from vf_drake.inputs.config import INPUT_SOURCES
+from vf_drake.outputs import CheckWritable
 
 #: Where the shipped scenarios live.
 DIAGRAMS_DIR = Path(__file__).resolve().parents[1] / "diagrams"
@@ -199,7 +199,7 @@ def _CheckOutputs(args) -> None:
         ("--plot", args.plot),
         ("--record", args.record),
     ):
-        _CheckWritable(option, value)
+        CheckWritable(f"argument {option}", value)
     if args.plot:
         from matplotlib.figure import Figure
 
@@ -210,24 +210,6 @@ def _CheckOutputs(args) -> None:
                 f"argument --plot: the file's extension must be "
                 f"{format_choices(sorted(formats))}; got {args.plot!r}"
             )
-
-
-def _CheckWritable(option: str, value: str | None) -> None:
-    """The file ``value`` (None: not asked for) can be written; its folder is made if need be."""
-    if value is None:
-        return
-    folder = Path(value).resolve().parent
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ScenarioError(f"argument {option}: cannot make {folder}: {e.strerror}") from None
-    if Path(value).is_dir():
-        raise ScenarioError(f"argument {option}: cannot write {value}: it is a folder")
-    try:  # a file made and removed: permission bits do not bind root, nor say /proc is read-only
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as e:
-        raise ScenarioError(f"argument {option}: cannot write {value}: {e.strerror}") from None
 
 
 def _SetLcmUrl(scenario, url) -> None:
@@ -279,7 +261,7 @@ def _list(args) -> int:
 def _bench(args) -> int:
     from vf_drake.bench import RunBench
 
-    _CheckWritable("--json", args.json)
+    CheckWritable("argument --json", args.json)
     return RunBench(json_path=args.json, quick=args.quick)
 
 

@@ -24,6 +24,7 @@ from vf_drake.errors import ScenarioError, SimulationError, VfDrakeError
 from vf_drake.kinematics import TaskFrameEvaluator, checked_positions, joint_names
 from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
+from vf_drake.outputs import CheckWritable
 from vf_drake.pacing import SpinPacer
 from vf_drake.scenario import check_trials
 
@@ -100,7 +101,8 @@ def RunScenario(
     Raises:
         ScenarioError: ``trials`` or ``seed`` out of range (as a scenario's, see
             :func:`~vf_drake.scenario.check_trials`), or the trials' logs would need more than
-            :data:`LOG_MEMORY_SHARE` of the machine's memory (checked before the first runs).
+            :data:`LOG_MEMORY_SHARE` of the machine's memory (checked before the first runs),
+            or ``log_path`` or ``record`` cannot be written (checked before the run).
         ValueError: ``jobs`` is not an integer ≥ 1, ``realtime_rate`` is not finite and ≥ 0,
             or ``record`` is asked without ``meshcat`` (nothing would be recorded).
     """
@@ -115,6 +117,8 @@ def RunScenario(
         )
     if record and meshcat is None:
         raise ValueError("record needs a meshcat to record from (e.g. StartMeshcat())")
+    CheckWritable("log_path", log_path)
+    CheckWritable("record", record)
     if scenario.plant.mode == "lcm":
         realtime_rate = 1.0  # a real robot runs at real time, one trial after another
     parallel = jobs > 1 and trials > 1 and meshcat is None and not record and not realtime_rate
