@@ -95,3 +95,14 @@ def test_meshcat_listens_on_localhost_by_default():
     for address in others:
         with pytest.raises(OSError):
             socket.create_connection((address, port), timeout=2).close()
+
+
+def test_a_port_meshcat_cannot_listen_on_is_a_clear_error():
+    from vf_drake.errors import VfDrakeError
+    from vf_drake.visualization import StartMeshcat
+
+    meshcat = StartMeshcat()
+    with pytest.raises(
+        VfDrakeError, match=rf"Meshcat cannot listen on host 'localhost', port {meshcat.port()}: "
+    ):
+        StartMeshcat(port=meshcat.port())

@@ -12,6 +12,7 @@ from pydrake.geometry import Meshcat, MeshcatParams, Rgba, Sphere
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from vf_drake.errors import VfDrakeError
 from vf_drake.geometry import perpendicular_basis, unit
 from vf_drake.kinematics import TaskFrameEvaluator
 
@@ -27,8 +28,16 @@ def StartMeshcat(host: str = DEFAULT_HOST, port: int | None = None) -> Meshcat:
 
     To reach it from another machine, pass ``host="0.0.0.0"`` (or the CLI's
     ``--meshcat-host 0.0.0.0``) deliberately — anyone on the network can then watch.
+
+    Raises:
+        VfDrakeError: Meshcat cannot listen there (not an address of this machine, or the
+            port is taken).
     """
-    return Meshcat(MeshcatParams(host=host, port=port))
+    try:
+        return Meshcat(MeshcatParams(host=host, port=port))
+    except RuntimeError as e:  # a host that is not this machine's address, or a busy port
+        where = f"host {host!r}" + ("" if port is None else f", port {port}")
+        raise VfDrakeError(f"Meshcat cannot listen on {where}: {e}") from None
 
 
 def DrawVisual(meshcat, visual) -> str:
