@@ -66,6 +66,18 @@ BAD_FILES = [
         "plant: {lcm_url: 'udp://239.255.76.67:7667'}\n",
         "field 'plant.lcm_url': its scheme must be 'udpm', 'mpudpm', 'memq', 'file' or 'tcpq'",
     ),
+    (
+        "plant: {lcm_url: 'udpm://239.255.76.67:99999'}\n",
+        "field 'plant.lcm_url': its port must be given, from 1 to 65535",
+    ),
+    (
+        "plant: {lcm_url: 'udpm://10.0.0.1:7667?ttl=0'}\n",
+        "field 'plant.lcm_url': its host must be an IPv4 multicast address",
+    ),
+    (
+        "plant: {lcm_url: 'udpm://239.255.76.67:7667?ttl=-1'}\n",
+        "field 'plant.lcm_url': its ttl must be an integer from 0 to 255",
+    ),
     ("task: !Nope {}\n", "field 'task': unknown type tag '!Nope'; valid choices:"),
     ("seed: abc\n", "field 'seed': expected an integer; got 'abc'"),
     (

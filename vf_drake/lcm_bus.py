@@ -10,9 +10,11 @@ not changed for longer than a timeout is stale, and its reader reports it invali
 controller holds.
 """
 
+import ipaddress
 import logging
 import math
 import struct
+import urllib.parse
 
 import numpy as np
 from pydrake.systems.lcm import LcmSubscriberSystem, PySerializer
@@ -39,6 +41,34 @@ def lcm_url(fail, name: str, value: str) -> None:
             f"its scheme must be {format_choices(LCM_PROVIDERS)} (udpm://239.255.76.67:7667, "
             f"say); got {value!r}",
         )
+    if value.startswith("udpm://"):
+        problem = _UdpmProblem(value)
+        if problem:
+            fail(name, f"{problem} (udpm://239.255.76.67:7667, say); got {value!r}")
+
+
+def _UdpmProblem(url: str) -> str:
+    """What LCM's UDP multicast provider would refuse in ``url`` (on stderr only, leaving a bus
+    that never delivers), or ""."""
+    parts = urllib.parse.urlsplit(url)
+    try:
+        address = ipaddress.ip_address(parts.hostname or "")
+    except ValueError:
+        return "its host must be an IPv4 multicast address"
+    if address.version != 4 or not address.is_multicast:
+        return "its host must be an IPv4 multicast address (224.0.0.0 to 239.255.255.255)"
+    try:
+        port = parts.port  # None when absent
+    except ValueError:  # not a number, or beyond 65535
+        port = None
+    if not port:
+        return "its port must be given, from 1 to 65535"
+    for option, values in urllib.parse.parse_qs(parts.query, keep_blank_values=True).items():
+        if option == "ttl" and not (values[-1].isdigit() and int(values[-1]) <= 255):
+            return "its ttl must be an integer from 0 to 255"
+        if option == "recv_buf_size" and not values[-1].isdigit():
+            return "its recv_buf_size must be a whole number of bytes"
+    return ""
 
 
 def OpenLcm(url: str, field_name: str):
