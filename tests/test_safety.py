@@ -9,6 +9,7 @@ from pydrake.solvers import SolutionResult
 from vf_drake import (
     FixtureError,
     FollowInput,
+    ModelError,
     MoveAlongLine,
     SafetyLimits,
     Status,
@@ -17,7 +18,7 @@ from vf_drake import (
     VirtualFixtureProblem,
 )
 
-from mixed_arm import Q0
+from mixed_arm import Q0, mixed_arm_sdf
 from tip_fixtures import line_along_x
 
 H = 1e-3
@@ -187,6 +188,13 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
     [
         (Q0[:-1], np.zeros(6), H, r"q must have shape \(7,\); got \(6,\)"),
         (Q0[:, None], np.zeros(6), H, r"q must have shape \(7,\); got \(7, 1\)"),
+        ("abc", np.zeros(6), H, r"q must be 7 numbers \(rad or m\); got 'abc'"),
+        (
+            [0.1, [1, 2]] + [0.0] * 5,
+            np.zeros(6),
+            H,
+            r"q must be 7 numbers \(rad or m\); got \[0.1",
+        ),
         (Q0, np.zeros(5), H, r"V_user must be \[ω; v\], shape \(6,\); got \(5,\)"),
         (Q0, None, H, r"V_user must be \[ω; v\], shape \(6,\); got \(\)"),
         (Q0, np.zeros(6), 0.0, "the period must be finite and > 0 s; got 0.0"),
@@ -202,6 +210,16 @@ def test_malformed_arguments_are_a_clear_error_not_a_crash(
     problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     with pytest.raises(FixtureError, match=message):
         problem.Solve(q, V, period)
+
+
+def test_an_unfinalized_plant_is_a_clear_error(tip, tip_kinematics):
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(mixed_arm_sdf(), "sdf")
+    with pytest.raises(ModelError, match=r"must be finalized first \(plant.Finalize\(\)\)"):
+        VirtualFixtureProblem(plant, [line_along_x(tip, tip_kinematics)])
 
 
 def test_frame_kinematics_refuses_a_q_of_the_wrong_size(arm, tip, tip_kinematics):

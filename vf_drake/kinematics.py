@@ -121,7 +121,10 @@ def checked_positions(q, n: int) -> np.ndarray:
     Raises:
         FixtureError: q has another shape; Drake's ``SetPositions`` would abort the process.
     """
-    q = np.asarray(q, dtype=float)
+    try:
+        q = np.asarray(q, dtype=float)
+    except (TypeError, ValueError):
+        raise FixtureError(f"q must be {n} numbers (rad or m); got {q!r:.80}") from None
     if q.shape != (n,):
         raise FixtureError(f"q must have shape ({n},); got {q.shape}")
     return q
@@ -158,7 +161,10 @@ def frame_names(plant) -> list[str]:
 
 
 def check_one_dof_joints(plant) -> None:
-    """Raises ``ModelError`` unless q̇ = v for the plant (all joints revolute or prismatic)."""
+    """Raises ``ModelError`` unless the plant is finalized and q̇ = v for it (all joints
+    revolute or prismatic)."""
+    if not plant.is_finalized():
+        raise ModelError("the controlled plant must be finalized first (plant.Finalize())")
     if plant.num_positions() != plant.num_velocities():
         raise ModelError(
             "the controlled plant has joints with quaternion or multi-DoF positions "
