@@ -37,3 +37,10 @@ def format_choices(choices) -> str:
     if len(quoted) <= 1:
         return "".join(quoted)
     return ", ".join(quoted[:-1]) + " or " + quoted[-1]
+
+
+def first_line(error: BaseException) -> str:
+    """The first line of ``error``'s message (Drake's run to many), or its type's name if it
+    has none."""
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__

@@ -19,7 +19,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 
 from vf_drake.checks import pose
 from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
-from vf_drake.errors import ModelError, ScenarioError, format_choices
+from vf_drake.errors import ModelError, ScenarioError, first_line, format_choices
 from vf_drake.kinematics import frame_names, joint_names
 from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser
 
@@ -233,8 +233,7 @@ def _add_model(parser, ref: str, base: Path, field: str):
         try:
             instances = parser.AddModels(file_name=str(path))
         except RuntimeError as e:
-            message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise ModelError(f"{field}: '{ref}' does not load: {message}") from None
+            raise ModelError(f"{field}: '{ref}' does not load: {first_line(e)}") from None
         except SystemExit as e:
             # pydrake raises SystemExit where Drake fails an internal check: e.g. on an OBJ
             # face that names a vertex the file lacks, of which the parser had warned.

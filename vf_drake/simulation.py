@@ -20,7 +20,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 
 from vf_drake.diagram import BuildSimulation
-from vf_drake.errors import ScenarioError, SimulationError, VfDrakeError
+from vf_drake.errors import ScenarioError, SimulationError, VfDrakeError, first_line
 from vf_drake.kinematics import TaskFrameEvaluator, checked_positions, joint_names
 from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
@@ -270,8 +270,7 @@ def _SteppingFailure(error) -> bool:
 
 def _StoppedBecause(error, scenario, log) -> str:
     """One line: when the trial stopped and Drake's reason (its first sentence)."""
-    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    reason = reason.split(". ")[0].rstrip(".")
+    reason = first_line(error).split(". ")[0].rstrip(".")
     t = float(log.t[-1]) if len(log.t) else 0.0
     hint = ""
     if scenario.plant.mode == "dynamic":

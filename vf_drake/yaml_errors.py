@@ -18,7 +18,7 @@ import typing
 
 import yaml
 
-from vf_drake.errors import ScenarioError, format_choices
+from vf_drake.errors import ScenarioError, first_line, format_choices
 
 
 class _TaggedLoader(yaml.SafeLoader):
@@ -85,8 +85,7 @@ def explain_yaml_error(error: Exception, text: str, schema) -> str:
         return "refused: lists or mappings nested too deeply (hundreds of levels)"
     if found:
         return found
-    first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    return first_line
+    return first_line(error)
 
 
 #: Drake's message for keys its own schema types (e.g. a Transform) do not know.

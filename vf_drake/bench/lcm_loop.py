@@ -58,7 +58,7 @@ def MeasureLcmLoop(paths, *, duration: float, warmup_ticks: int, progress=print)
 def _AgainstDriver(path, pacing: str, duration: float, warmup_ticks: int) -> dict:
     """One run of the scenario ``path`` in lcm mode, paced by ``pacing``, against a
     ``vf-drake robot-driver`` child process on a port of its own."""
-    from vf_drake.errors import VfDrakeError
+    from vf_drake.errors import VfDrakeError, first_line
     from vf_drake.scenario import LoadScenario
     from vf_drake.simulation import RunScenario
 
@@ -79,7 +79,7 @@ def _AgainstDriver(path, pacing: str, duration: float, warmup_ticks: int) -> dic
         run = RunScenario(scenario, trials=1, progress=False)
         wall = time.perf_counter() - start
     except (VfDrakeError, RuntimeError) as e:
-        return {"error": str(e).splitlines()[0] if str(e) else type(e).__name__}
+        return {"error": first_line(e)}
     finally:
         driver.terminate()
         driver.communicate(timeout=30)

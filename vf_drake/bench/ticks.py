@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vf_drake.bench.setup import PERIOD, TimingStats
-from vf_drake.errors import VfDrakeError
+from vf_drake.errors import VfDrakeError, first_line
 
 #: Ticks replayed with the plant's steps between them (``mixed_tick_us``): enough for a median.
 MIXED_TICKS = 3000
@@ -80,7 +80,7 @@ def MeasureScenarioTicks(
             run = RunScenario(scenario, trials=1, progress=False)
             wall = time.perf_counter() - start
         except (VfDrakeError, RuntimeError, ValueError) as e:
-            message = str(e).splitlines()[0] if str(e) else type(e).__name__
+            message = first_line(e)
             results[name] = {"error": message}
             progress(f"  ticks {name:<28} skipped: {message}")
             continue
