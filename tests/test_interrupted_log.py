@@ -77,9 +77,12 @@ def _assert_log_up_to(trial_log, ticks: int, interrupted: str | None):
 def test_an_interrupted_run_leaves_every_tick_in_its_log(tmp_path, monkeypatch, error):
     log = tmp_path / "run.npz"
     completed = _interrupt_tick(monkeypatch, 137, error)
-    with pytest.raises(type(error)):
+    with pytest.raises(type(error)) as info:
         RunScenario(_scenario(duration=1.0), log_path=str(log), progress=False)
     assert completed == [137]
+    if isinstance(error, RuntimeError):  # in one line, without the diverging plant's hint
+        assert isinstance(info.value, SimulationError)
+        assert str(info.value) == "trial 0 (seed 0) stopped at t = 0.137 s: a bridge failed"
     (trial,) = LoadLogs(log)
     _assert_log_up_to(trial, 137, type(error).__name__)
     assert trial.meta["scenario"] == "virtual_rcm" and trial.meta["fixtures"] == ["pivot", "cone"]

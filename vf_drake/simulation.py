@@ -273,7 +273,7 @@ def _StoppedBecause(error, scenario, log) -> str:
     reason = first_line(error).split(". ")[0].rstrip(".")
     t = float(log.t[-1]) if len(log.t) else 0.0
     hint = ""
-    if scenario.plant.mode == "dynamic":
+    if scenario.plant.mode == "dynamic" and "converge" in reason:  # SAP's (or TAMSI's) failure
         hint = (
             " (the dynamic plant: check the robot and tool models' masses, inertias and "
             "damping, and plant.pd and plant.time_step)"
