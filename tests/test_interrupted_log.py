@@ -208,6 +208,8 @@ def test_a_diverging_plant_stops_the_run_with_one_line_and_keeps_its_ticks(tmp_p
     assert "The SAP solver failed to converge" in message and "masses, inertias" in message
     for trial in LoadLogs(log):
         assert trial.meta["interrupted"] == "RuntimeError" and 1 <= trial.ticks < 100
+    # A library caller without a log file has them too.
+    assert [t.ticks for t in info.value.logs] == [t.ticks for t in LoadLogs(log)]
     assert (
         main(
             [

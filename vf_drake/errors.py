@@ -28,7 +28,16 @@ class ScenarioError(VfDrakeError, ValueError):
 
 class SimulationError(VfDrakeError, RuntimeError):
     """A simulation stopped before its end because Drake raised while stepping it (e.g. the
-    dynamic plant's solver diverged); the ticks simulated so far are kept."""
+    dynamic plant's solver diverged).
+
+    Attributes:
+        logs: The trials' :class:`~vf_drake.logs.TrialLog` so far, the stopped one's up to its
+            last tick (set by :func:`~vf_drake.simulation.RunScenario`).
+    """
+
+    def __init__(self, message: str, logs=()):
+        super().__init__(message)
+        self.logs = list(logs)
 
 
 def format_choices(choices) -> str:

@@ -155,6 +155,9 @@ def RunScenario(
                 raise e.__cause__ from None
             logs.append(log)
             wall.append(time.perf_counter() - start)
+    except SimulationError as e:
+        e.logs = logs  # filled by the time it reaches the caller (the parallel runs' finally)
+        raise
     finally:
         if bar is not None:
             bar.close()
