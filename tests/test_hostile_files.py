@@ -454,6 +454,14 @@ REFUSED_ON_BUILD = [
         "task_frames[0].frame: no frame 'needle_tip' in the scene; valid choices:",
     ),
     (
+        "task_frame_on_a_phantom",
+        {},
+        "phantoms: {skin: {model: package://vf_drake/phantoms/skin_block.sdf}}\n"
+        "task_frames: [{name: tip, frame: skin_block}]\n"
+        f"task: !FixtureListTask {{fixtures: [{FIXTURE}]}}\n",
+        "task_frames[0].frame: 'skin_block' is fixed to the world (no joint moves it)",
+    ),
+    (
         "no_joint",
         {},
         "robot: {initial_positions: {elbow: 0.1}}\n" + TASK,

@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import FrameIndex, ModelInstanceIndex
 
 from vf_drake.checks import pose
 from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
@@ -173,7 +173,20 @@ def AddScene(
                 f"task_frames[{i}].frame: no frame '{task_frame.frame}' in the scene; "
                 f"valid choices: {format_choices(known)}"
             )
+        if task_frame.frame and _Anchored(plant, task_frame.frame):
+            # Its Jacobian is zero: every fixture on it would hold as near-singular.
+            raise ModelError(
+                f"task_frames[{i}].frame: '{task_frame.frame}' is fixed to the world (no joint "
+                "moves it); a task frame must be on the robot's moving links or the tool"
+            )
     return Scene(plant, robot, tool, phantoms)
+
+
+def _Anchored(plant: MultibodyPlant, name: str) -> bool:
+    """Whether every frame named ``name`` is on a body welded to the world."""
+    frames = [plant.get_frame(FrameIndex(i)) for i in range(plant.num_frames())]
+    bodies = [frame.body() for frame in frames if frame.name() == name]
+    return bool(bodies) and all(plant.IsAnchored(body) for body in bodies)
 
 
 def _AddMissingActuators(plant: MultibodyPlant, instances) -> None:
