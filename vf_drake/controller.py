@@ -67,7 +67,10 @@ class VirtualFixtureController(LeafSystem):
         joint_state_command: The servo set-point [q_d(t); v_d] (rad, m; rad/s, m/s), size 2n:
             the step interpolated across the period, q_d(t) = q + s Δq with s = (t − t_k)/h,
             and v_d = Δq/h — what a robot servo does with an incremental command. At the end of
-            the period it reaches q + Δq; held, it is the latched position with v_d = 0.
+            the period it reaches q + Δq; held, it is the latched position with v_d = 0. It is
+            in the plant's joint order; a MultibodyPlant's desired-state port takes its
+            actuators' order, so pick them out with ``MakeStateSelectorMatrix`` (as
+            :func:`~vf_drake.diagram.AddSimulatedRobot` does).
         status: [code, residual, tick_time_us, solve_time_us, solver_called, bound_active],
             size 6;
             ``code`` is a :class:`~vf_drake.safety.Status`; ``tick_time_us`` is the controller's
