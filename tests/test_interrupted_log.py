@@ -25,6 +25,8 @@ from vf_drake.logs import ARRAYS, LoadLogs
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
 
+from far_mass_arm import WriteFarMassArm
+
 H = 1e-3  # virtual_rcm's control period (s)
 
 
@@ -191,14 +193,8 @@ def test_a_diverging_plant_stops_the_run_with_one_line_and_keeps_its_ticks(tmp_p
     """A robot model with link_4's centre of mass 1000 km away: the dynamic plant's solver
     (SAP) fails to converge within a few steps, and Drake raises. The run stops with one line
     saying when and why, the log keeps the ticks simulated, and the CLI exits 2."""
-    arm = (DIAGRAMS_DIR.parent / "models/serial_arm/serial_arm.sdf").read_text()
-    inertial = "<inertial>\n        <pose>0 0 0.0443 0 0 0</pose>"
-    assert arm.count(inertial) == 1
-    (tmp_path / "far_mass.sdf").write_text(
-        arm.replace(inertial, inertial.replace("0 0 0.0", "-1e6 0 0.0"))
-    )
     scenario = LoadScenario(DIAGRAMS_DIR / "trocar.yaml", duration=0.1)
-    scenario.robot.model = str(tmp_path / "far_mass.sdf")
+    scenario.robot.model = str(WriteFarMassArm(tmp_path))
     log = tmp_path / "run.npz"
     with pytest.raises(SimulationError) as info:
         RunScenario(scenario, trials=jobs, jobs=jobs, log_path=str(log), progress=False)

@@ -31,6 +31,7 @@ from vf_drake.safety import Status
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import Kinematics, RunScenario
 
+from far_mass_arm import WriteFarMassArm
 from scenario_tasks import LINE_SPEED, brief_trial, checked_scenario, line_on_lcm
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
@@ -283,6 +284,16 @@ def test_the_driver_names_its_robot_and_channels_and_stops(capsys):
     err = capsys.readouterr().err
     assert "state on VF_ROBOT_STATE, commands from VF_ROBOT_COMMAND" in err
     assert "stopped after 0.05 s, 0 commands taken" in err
+
+
+def test_a_driver_whose_plant_diverges_stops_with_one_line(tmp_path, capsys):
+    model = WriteFarMassArm(tmp_path)
+    url = f"udpm://239.255.76.67:{7700 + os.getpid() % 250}?ttl=0"
+    argv = ["robot-driver", "trocar", "--set", f"robot.model={model}", "--lcm-url", url]
+    assert main([*argv, "--duration", "1"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert error.startswith("vf-drake: error: robot driver stopped at t = "), error
+    assert "The SAP solver failed to converge" in error and "inertias" in error
 
 
 def test_the_driver_cycles_at_the_servo_rate_whatever_the_control_period():

@@ -28,7 +28,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
 
-from vf_drake.errors import ScenarioError
+from vf_drake.errors import ScenarioError, SimulationError
 from vf_drake.robot_lcm import MakeRobotStateMessage, MessagePositions
 
 #: The plant modes a driver simulates.
@@ -232,7 +232,12 @@ def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=
 
     Returns:
         ``{"simulated_s", "wall_s", "commands"}``.
+
+    Raises:
+        SimulationError: Drake could not step the simulated robot (its plant diverged, say).
     """
+    from vf_drake.simulation import RaisedWhileStepping, StoppedBecause
+
     say = say or (lambda line: print(line, file=sys.stderr, flush=True))
     driver = BuildRobotDriver(scenario, plant_mode=plant_mode)
     config = scenario.plant
@@ -250,6 +255,11 @@ def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=
             simulator.AdvanceTo(context.get_time() + step)
     except KeyboardInterrupt:
         pass
+    except RuntimeError as e:
+        if not RaisedWhileStepping(e):
+            raise
+        stopped = StoppedBecause(e, plant_mode, context.get_time())
+        raise SimulationError(f"robot driver {stopped}") from e
     servo_context = driver.servo.GetMyContextFromRoot(context)
     summary = {
         "simulated_s": context.get_time(),

@@ -147,10 +147,10 @@ def RunScenario(
                 log = _RunTrial(sim, scenario, seed + k, bar, view, record, realtime_rate)
             except _InterruptedError as e:
                 logs.append(e.log)
-                if _SteppingFailure(e.__cause__):
+                if RaisedWhileStepping(e.__cause__):
                     raise SimulationError(
                         f"trial {k} (seed {seed + k}) "
-                        f"{_StoppedBecause(e.__cause__, scenario, e.log)}"
+                        f"{StoppedBecause(e.__cause__, scenario.plant.mode, _LastTime(e.log))}"
                     ) from e.__cause__
                 raise e.__cause__ from None
             logs.append(log)
@@ -257,26 +257,31 @@ def _TrialInProcess(scenario_yaml: str, source_path: str, seed: int, input_sourc
     except _InterruptedError as e:  # the partial log, and what stopped it
         cause = e.__cause__
         failure = (
-            _StoppedBecause(cause, scenario, e.log)
-            if _SteppingFailure(cause)
+            StoppedBecause(cause, scenario.plant.mode, _LastTime(e.log))
+            if RaisedWhileStepping(cause)
             else f"failed: {type(cause).__name__}: {cause}"
         )
         return e.log, time.perf_counter() - start, failure
     return log, time.perf_counter() - start, ""
 
 
-def _SteppingFailure(error) -> bool:
+def _LastTime(log) -> float:
+    """The time (s) of a log's last row, 0 if it has none."""
+    return float(log.t[-1]) if len(log.t) else 0.0
+
+
+def RaisedWhileStepping(error) -> bool:
     """Whether ``error`` is Drake's, raised while stepping (a C++ exception reaches Python as a
     RuntimeError), rather than an interruption or a fault of vf_drake's own."""
     return isinstance(error, RuntimeError) and not isinstance(error, VfDrakeError)
 
 
-def _StoppedBecause(error, scenario, log) -> str:
-    """One line: when the trial stopped and Drake's reason (its first sentence)."""
+def StoppedBecause(error, plant_mode: str, t: float) -> str:
+    """One line: when (``t``, s) a simulation stopped and Drake's reason (its first sentence),
+    with a hint at the model when the dynamic plant's solver failed to converge."""
     reason = first_line(error).split(". ")[0].rstrip(".")
-    t = float(log.t[-1]) if len(log.t) else 0.0
     hint = ""
-    if scenario.plant.mode == "dynamic" and "converge" in reason:  # SAP's (or TAMSI's) failure
+    if plant_mode == "dynamic" and "converge" in reason:  # SAP's (or TAMSI's) failure
         hint = (
             " (the dynamic plant: check the robot and tool models' masses, inertias and "
             "damping, and plant.pd and plant.time_step)"
