@@ -38,15 +38,15 @@ class Ticker(LeafSystem):
 
 
 def paced(ticker, duration, rate=1.0, period=H):
-    """Runs ``ticker`` for ``duration`` s under a SpinPacer; returns the wall clock just after
-    ``Initialize`` (the pacer's own start is a little before it)."""
+    """Runs ``ticker`` for ``duration`` s under a SpinPacer; returns the wall clock it paced
+    simulated time 0 from. (A clock read after ``Initialize`` would be later than that by
+    however long this shared machine took to return from it: up to 0.5 ms was seen.)"""
     simulator = Simulator(ticker)
     pacer = SpinPacer(simulator, period, rate)
     pacer.Initialize()
-    start = time.perf_counter()
     pacer.AdvanceTo(duration)
     assert simulator.get_context().get_time() == duration
-    return start
+    return pacer.wall_start
 
 
 def test_no_tick_starts_before_its_wall_clock_time(monkeypatch):
@@ -89,7 +89,9 @@ def test_advance_stops_exactly_at_the_final_time_off_the_grid():
     ticker = Ticker()
     simulator = Simulator(ticker)
     pacer = SpinPacer(simulator, H)
+    assert pacer.wall_start is None
     pacer.Initialize()
+    assert pacer.wall_start <= time.perf_counter()
     pacer.AdvanceTo(0.0105)
     assert simulator.get_context().get_time() == 0.0105
     pacer.AdvanceTo(0.012)

@@ -53,6 +53,12 @@ class SpinPacer:
         self._simulator.Initialize()
         self._start = self._clock() - self._simulator.get_context().get_time() / self._rate
 
+    @property
+    def wall_start(self) -> float | None:
+        """The wall-clock time (s, on ``clock``) that simulated time 0 is paced from; None
+        before :meth:`Initialize`. Stop t waits until ``wall_start + t / rate``."""
+        return self._start
+
     def AdvanceTo(self, t_final: float) -> None:
         """Advances to ``t_final`` (s), each stop no sooner than its wall-clock time."""
         if self._start is None:
