@@ -147,10 +147,10 @@ def RunScenario(
                 log = _RunTrial(sim, scenario, seed + k, bar, view, record, realtime_rate)
             except _InterruptedError as e:
                 logs.append(e.log)
-                if RaisedWhileStepping(e.__cause__):
+                stopped = e.Stopped(scenario.plant.mode)
+                if stopped:
                     raise SimulationError(
-                        f"trial {k} (seed {seed + k}) "
-                        f"{StoppedBecause(e.__cause__, scenario.plant.mode, _LastTime(e.log))}"
+                        f"trial {k} (seed {seed + k}) {stopped}"
                     ) from e.__cause__
                 raise e.__cause__ from None
             logs.append(log)
@@ -256,18 +256,9 @@ def _TrialInProcess(scenario_yaml: str, source_path: str, seed: int, input_sourc
         log = _RunTrial(sim, scenario, seed, None, None, None, 0.0)
     except _InterruptedError as e:  # the partial log, and what stopped it
         cause = e.__cause__
-        failure = (
-            StoppedBecause(cause, scenario.plant.mode, _LastTime(e.log))
-            if RaisedWhileStepping(cause)
-            else f"failed: {type(cause).__name__}: {cause}"
-        )
+        failure = e.Stopped(scenario.plant.mode) or f"failed: {type(cause).__name__}: {cause}"
         return e.log, time.perf_counter() - start, failure
     return log, time.perf_counter() - start, ""
-
-
-def _LastTime(log) -> float:
-    """The time (s) of a log's last row, 0 if it has none."""
-    return float(log.t[-1]) if len(log.t) else 0.0
 
 
 def RaisedWhileStepping(error) -> bool:
@@ -336,6 +327,13 @@ class _InterruptedError(Exception):
     def __init__(self, log):
         super().__init__("interrupted")
         self.log = log
+
+    def Stopped(self, plant_mode: str) -> str:
+        """:func:`StoppedBecause`'s line if Drake raised what stopped the trial, else ""."""
+        cause = self.__cause__
+        if not RaisedWhileStepping(cause):
+            return ""
+        return StoppedBecause(cause, plant_mode, float(self.log.t[-1]) if len(self.log.t) else 0.0)
 
 
 def _ExtractLog(sim, context, scenario, seed) -> TrialLog:
