@@ -410,7 +410,11 @@ def test_a_jump_of_the_target_is_followed_within_the_rate_limits(tmp_path, monke
 
     harness = Harness(monkeypatch)
     harness.at(0.1005, move_target)  # between the ticks at 100 and 101
-    text = POINT.replace("frame: tip}", f"frame: tip, recovery: {recovery}}}")
+    # The task moves its target on purpose: the fixture follows it from 2.9 mm (its capture
+    # distance, 2 mm by default, set wider).
+    text = POINT.replace(
+        "frame: tip}", f"frame: tip, recovery: {recovery}, capture_distance: 0.005}}"
+    )
     log, metrics = harness.run(_scenario(tmp_path, text))
     point = harness.simulation.controller.problem.fixtures[0]
     k = _tick_index(log.t)

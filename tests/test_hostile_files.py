@@ -505,7 +505,36 @@ REFUSED_ON_BUILD = [
         {},
         TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
         "approach_time: 0.01}]}\n",
-        "field 'task.fixtures[0]': approach_time applies to StayAbovePlane (an interval bound)",
+        "field 'task.fixtures[0]': StayOnPoint has no approach_time (its fields: point,",
+    ),
+    (  # degrees on a distance: read as 87 mm once
+        "tolerance_deg_on_a_line",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: MoveAlongLine, name: l, frame: tip, "
+        "direction: [1, 0, 0], tolerance_deg: 5}]}\n",
+        "field 'task.fixtures[0]': MoveAlongLine has no tolerance_deg (its fields: point, "
+        "direction, relative_to, tolerance,",
+    ),
+    (
+        "both_tolerances",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: MaintainDirection, name: d, "
+        "frame: tip, tolerance: 0.01, tolerance_deg: 0.5}]}\n",
+        "field 'task.fixtures[0]': give tolerance (SI) or tolerance_deg, not both",
+    ),
+    (  # a plane's band is on_plane_tolerance: tolerance was dropped unread
+        "tolerance_on_a_plane",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayAbovePlane, name: f, frame: tip, "
+        "normal: [0, 0, 1], tolerance: 0.001}]}\n",
+        "field 'task.fixtures[0]': StayAbovePlane has no tolerance (its fields: point, normal,",
+    ),
+    (
+        "an_angle_on_a_point",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
+        "angle_deg: 15, hold_roll: true}]}\n",
+        "field 'task.fixtures[0]': StayOnPoint has no angle_deg, hold_roll (its fields:",
     ),
 ]
 

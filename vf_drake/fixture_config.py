@@ -5,8 +5,9 @@ evaluated at the initial configuration; left empty, a point is the task frame's 
 position and a direction its initial axis, so the fixture starts satisfied.
 """
 
+import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -21,6 +22,8 @@ from vf_drake.fixtures import (
     StayAbovePlane,
     StayOnPoint,
 )
+
+_log = logging.getLogger("vf_drake")
 
 FIXTURE_TYPES = {
     "StayOnPoint": StayOnPoint,
@@ -47,7 +50,8 @@ class FixtureConfig:
             the initial configuration; empty means the world.
         angle_deg: VF4's angle γ between the frame axis and the line (deg).
         tolerance: ε (m for positions, rad for angles); empty takes the fixture's default.
-        tolerance_deg: ε for angular fixtures, in degrees (instead of ``tolerance``).
+        tolerance_deg: ε for angular fixtures (MaintainDirection, RotateAroundLine), in
+            degrees (instead of ``tolerance``).
         on_plane_tolerance: VF5's ε₅ (m); empty means the half-space only.
         representation: ``exact`` or ``polyhedral``.
         facets: ``[n]`` (n-gon) or ``[n, m]`` (the paper's n×m sphere); empty = default.
@@ -56,6 +60,9 @@ class FixtureConfig:
         hold_roll: VF2/VF4: bound the roll about the axis too (the paper's literal form).
         components: FollowInput: ``all``, ``translation`` or ``rotation``.
         correction_speed: m/s or rad/s; empty takes the default.
+        capture_distance: How far outside its tolerance the fixture still pulls the frame
+            back on its own (m, or rad for angular fixtures); empty takes the default (2 mm,
+            5°). Farther out only the user moves it, and the error may not grow.
         approach_time: StayAbovePlane: τ (s) of a damped approach to the plane (0: a hard
             stop, as the paper's).
     """
@@ -78,7 +85,50 @@ class FixtureConfig:
     hold_roll: bool = False
     components: str = "all"
     correction_speed: float | None = None
+    capture_distance: float | None = None
     approach_time: float = 0.0
+
+
+#: The fields each fixture type reads, beyond ``type``, ``name`` and ``frame``: any other
+#: field set to a value of its own is refused, so that a key meant for another fixture (an
+#: angle on a line, degrees on a distance) is not silently ignored.
+_BOUND = ("representation", "facets", "recovery", "weight", "correction_speed", "capture_distance")
+FIELDS = {
+    "StayOnPoint": ("point", "relative_to", "tolerance", *_BOUND),
+    "MaintainDirection": (
+        "direction",
+        "relative_to",
+        "tolerance",
+        "tolerance_deg",
+        "hold_roll",
+        *_BOUND,
+    ),
+    "MoveAlongLine": ("point", "direction", "relative_to", "tolerance", *_BOUND),
+    "RotateAroundLine": (
+        "direction",
+        "relative_to",
+        "angle_deg",
+        "tolerance",
+        "tolerance_deg",
+        "hold_roll",
+        *_BOUND,
+    ),
+    "StayAbovePlane": (
+        "point",
+        "normal",
+        "relative_to",
+        "on_plane_tolerance",
+        "approach_time",
+        "recovery",
+        "weight",
+        "correction_speed",
+        "capture_distance",
+    ),
+    "FollowInput": ("components", "weight"),
+}
+
+
+_DEFAULTS = FixtureConfig()
 
 
 def BuildFixture(config: FixtureConfig, context, *, field_name: str):
@@ -95,6 +145,19 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
         fail(f"type must be {format_choices(FIXTURE_TYPES)}; got {config.type!r}")
     if not config.name:
         fail("a fixture needs a name")
+    unused = [
+        f.name
+        for f in fields(config)
+        if f.name not in ("type", "name", "frame", *FIELDS[config.type])
+        and getattr(config, f.name) != getattr(_DEFAULTS, f.name)
+    ]
+    if unused:
+        fail(
+            f"{config.type} has no {', '.join(unused)} (its fields: "
+            f"{', '.join(FIELDS[config.type])})"
+        )
+    if config.tolerance is not None and config.tolerance_deg is not None:
+        fail("give tolerance (SI) or tolerance_deg, not both")
     frame = context.frame(config.frame, field=f"{field_name}.frame")
     k0 = context.kinematics(frame)
     try:
@@ -121,57 +184,79 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
     )
     if config.facets:
         common["facets"] = config.facets[0] if len(config.facets) == 1 else tuple(config.facets)
-    if config.correction_speed is not None:
-        common["correction_speed"] = config.correction_speed
+    for key in ("correction_speed", "capture_distance"):
+        if getattr(config, key) is not None:
+            common[key] = getattr(config, key)
     tolerance = config.tolerance
     if config.tolerance_deg is not None:
         tolerance = math.radians(config.tolerance_deg)
     if tolerance is not None:
         common["tolerance"] = tolerance
 
-    kind = config.type
-    if config.approach_time and kind != "StayAbovePlane":
-        fail(f"approach_time applies to StayAbovePlane (an interval bound), not {kind}")
     try:
-        if kind == "StayOnPoint":
-            return StayOnPoint(config.name, frame, point(k0.p_WF), **common)
-        if kind == "MaintainDirection":
-            d = direction(config.direction, "direction", k0.axis_W)
-            return MaintainDirection(config.name, frame, d, hold_roll=config.hold_roll, **common)
-        if kind == "MoveAlongLine":
-            d = direction(config.direction, "direction", None)
-            if d is None:
-                fail("MoveAlongLine needs a direction")
-            return MoveAlongLine(config.name, frame, Line(point(k0.p_WF), d), **common)
-        if kind == "RotateAroundLine":
-            d = direction(config.direction, "direction", None)
-            if d is None:
-                fail("RotateAroundLine needs a direction")
-            return RotateAroundLine(
-                config.name,
-                frame,
-                d,
-                angle=math.radians(config.angle_deg),
-                hold_roll=config.hold_roll,
-                **common,
-            )
-        if kind == "StayAbovePlane":
-            n = direction(config.normal, "normal", None)
-            if n is None:
-                fail("StayAbovePlane needs a normal")
-            common.pop("tolerance", None)
-            return StayAbovePlane(
-                config.name,
-                frame,
-                point(k0.p_WF),
-                n,
-                on_plane_tolerance=config.on_plane_tolerance,
-                approach_time=config.approach_time,
-                **common,
-            )
-        return FollowInput(config.name, frame, components=config.components, weight=config.weight)
+        fixture = _Construct(config, frame, k0, point, direction, common, fail)
     except FixtureError as e:
         fail(str(e))
+    _WarnIfBeyondCapture(fixture, k0, field_name)
+    return fixture
+
+
+def _Construct(config, frame, k0, point, direction, common, fail):
+    """The fixture of ``config`` on ``frame``; ``point`` and ``direction`` resolve its
+    vectors (their defaults from the initial kinematics ``k0``)."""
+    kind = config.type
+    if kind == "StayOnPoint":
+        return StayOnPoint(config.name, frame, point(k0.p_WF), **common)
+    if kind == "MaintainDirection":
+        d = direction(config.direction, "direction", k0.axis_W)
+        return MaintainDirection(config.name, frame, d, hold_roll=config.hold_roll, **common)
+    if kind == "MoveAlongLine":
+        d = direction(config.direction, "direction", None)
+        if d is None:
+            fail("MoveAlongLine needs a direction")
+        return MoveAlongLine(config.name, frame, Line(point(k0.p_WF), d), **common)
+    if kind == "RotateAroundLine":
+        d = direction(config.direction, "direction", None)
+        if d is None:
+            fail("RotateAroundLine needs a direction")
+        angle = math.radians(config.angle_deg)
+        return RotateAroundLine(
+            config.name, frame, d, angle=angle, hold_roll=config.hold_roll, **common
+        )
+    if kind == "StayAbovePlane":
+        n = direction(config.normal, "normal", None)
+        if n is None:
+            fail("StayAbovePlane needs a normal")
+        return StayAbovePlane(
+            config.name,
+            frame,
+            point(k0.p_WF),
+            n,
+            on_plane_tolerance=config.on_plane_tolerance,
+            approach_time=config.approach_time,
+            **common,
+        )
+    return FollowInput(config.name, frame, components=config.components, weight=config.weight)
+
+
+def _WarnIfBeyondCapture(fixture, k0, field_name: str) -> None:
+    """Logs a warning when ``fixture`` starts farther outside its tolerance than its capture
+    distance: it will not pull the tool in (most often a sign or a unit in the file)."""
+    excess = fixture.violation(fixture.error(k0))
+    if excess > fixture.capture_distance:
+        scale, unit = fixture.error_unit
+        _log.warning(
+            "field '%s': fixture '%s' starts %.4g %s outside its tolerance, beyond its "
+            "capture distance (%.4g %s): it will not pull the tool in on its own, only keep "
+            "the error from growing while the user brings the tool in (a sign or a unit "
+            "wrong in its point, direction or normal?)",
+            field_name,
+            fixture.name,
+            excess * scale,
+            unit,
+            fixture.capture_distance * scale,
+            unit,
+        )
 
 
 def _vector(fail, name, values) -> np.ndarray:

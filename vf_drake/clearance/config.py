@@ -42,6 +42,8 @@ class KeepClearConfig:
         weight: The objective weight of pushing a pair inside d_min back out (1e3: more than
             any user input, which is weighted 1).
         correction_speed: How fast a pair inside d_min is pushed out (m/s); empty = default.
+        capture_distance: From how far inside d_min a pair is pushed out on its own (m);
+            empty = the default, 2 mm (deeper, it may only get farther, as the user moves).
         approach_time: τ (s): 0 lets a step take a pair right to d_min; τ > 0 slows the
             approach within v·τ of it, so that a real servo's lag does not carry it inside.
         broadphase: ``bounds`` or ``scene_graph`` (see :mod:`vf_drake.clearance.query`).
@@ -57,6 +59,7 @@ class KeepClearConfig:
     recovery: str = "approach"
     weight: float = 1e3
     correction_speed: float | None = None
+    capture_distance: float | None = None
     approach_time: float = 0.0
     broadphase: str = "bounds"
     narrowphase: str = "exact"
@@ -90,6 +93,8 @@ class KeepClearConfig:
         positive(fail, f"{prefix}weight", self.weight)
         if self.correction_speed is not None:
             positive(fail, f"{prefix}correction_speed", self.correction_speed, upper=1.0)
+        if self.capture_distance is not None:
+            non_negative(fail, f"{prefix}capture_distance", self.capture_distance)
         non_negative(fail, f"{prefix}approach_time", self.approach_time, upper=1.0)
 
 
@@ -132,6 +137,7 @@ def BuildKeepClear(config: KeepClearConfig, plant, scene, *, field_name: str) ->
             recovery=config.recovery,
             weight=config.weight,
             correction_speed=config.correction_speed,
+            capture_distance=config.capture_distance,
             approach_time=config.approach_time,
             broadphase=config.broadphase,
             narrowphase=config.narrowphase,
