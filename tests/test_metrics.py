@@ -19,11 +19,26 @@ def test_a_fixture_that_takes_over_outside_and_approaches_is_recovering_not_beyo
     # Active from the second row, 0.5 mm off and closing in; then in; then pushed out, twice.
     errors = np.array([NAN, 6e-4, 4e-4, 2e-4, 1e-4, 0.0, 3e-4, 2e-4, 0.0, NAN, 5e-4, 7e-4])
     beyond, recovering = _Excess(POINT, errors, SLACK)
-    # The first stretch starts 0.5 mm out (excess 0.5 − 0.1 mm) and only shrinks: recovering.
-    # Once within, leaving again is beyond. A new stretch (after NaN: another phase) may
-    # recover again, but an excess that grows is beyond.
-    np.testing.assert_allclose(recovering, [5e-4, 3e-4, 1e-4, 4e-4])
-    np.testing.assert_allclose(beyond, [2e-4, 1e-4, 6e-4])
+    # The first stretch starts 0.5 mm out (excess 0.5 − 0.1 mm) and only shrinks until it is
+    # within: recovering. Once within, leaving again is beyond. A new stretch (after NaN:
+    # another phase) that grows before it gets within is beyond from its start.
+    np.testing.assert_allclose(recovering, [5e-4, 3e-4, 1e-4])
+    np.testing.assert_allclose(beyond, [2e-4, 1e-4, 4e-4, 6e-4])
+
+
+@pytest.mark.parametrize(
+    "errors",
+    [
+        [5e-4, 5e-4, 5e-4, 5e-4],  # held outside (bounds in conflict, a hold): no approach
+        [9e-4, 7e-4, 5e-4, 3e-4],  # approaching, but the log ends before it is within
+        [9e-4, 7e-4, NAN, 0.0],  # approaching, but its phase ends before it is within
+    ],
+)
+def test_a_fixture_that_never_gets_within_is_beyond_not_recovering(errors):
+    beyond, recovering = _Excess(POINT, np.array(errors), SLACK)
+    assert recovering.size == 0
+    finite = [e for e in errors if math.isfinite(e) and e > 1e-4]
+    np.testing.assert_allclose(beyond, np.array(finite) - 1e-4)
 
 
 def test_the_summary_names_what_left_and_what_recovered():

@@ -26,12 +26,13 @@ the first trial it came in, by ``seed``), the fixtures involved and the controll
 ``beyond_tolerance`` lists the fixtures whose logged error was outside the fixture's tolerance
 (:meth:`~vf_drake.fixtures.base.Fixture.violation`) by more than the solver's accepted slack
 (``safety.bound_tolerance``) on some tick. A fixture that takes over outside its tolerance (a
-phase's fixture, where the last phase left the tool) and approaches it is *recovering*: those
-ticks — at the start of each stretch the fixture is active, while its excess only shrinks —
-are counted apart, whether or not it gets within (``recovering_ticks``; ``recovering_from``,
-the largest excess, mm or deg; the summary prints them as "approaching"). The others are
-``ticks`` of ``of``, and ``max`` their largest excess: where the robot lagged its command, or
-a step's linearisation missed (a long control period).
+phase's fixture, where the last phase left the tool) and approaches it until it gets within is
+*recovering*: those ticks — at the start of each stretch the fixture is active, while its
+excess only shrinks — are counted apart (``recovering_ticks``; ``recovering_from``, the largest
+excess, mm or deg; the summary prints them as "approaching"). The others are ``ticks`` of
+``of``, and ``max`` their largest excess: where the robot lagged its command, a step's
+linearisation missed (a long control period), or the fixture never got within (bounds in
+conflict, a hold, a start beyond the fixture's capture distance).
 """
 
 import math
@@ -133,22 +134,29 @@ def _FirstReports(logs) -> dict:
 def _Excess(fixture, errors: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray]:
     """The excesses (SI) beyond the fixture's tolerance of the logged ``errors`` (NaN while the
     fixture is not active), split: (beyond, recovering) — recovering at the start of each
-    active stretch while the excess only shrinks (within ``slack``), beyond otherwise."""
+    active stretch while the excess only shrinks (within ``slack``) until it gets within the
+    tolerance; beyond otherwise, the start of a stretch that never got within included (a
+    fixture held outside, by a conflict or a hold, or left to the user beyond its capture
+    distance)."""
     beyond, recovering = [], []
-    starting, last = True, math.inf
+    approach, last = [], math.inf  # this stretch's excesses so far while only shrinking
+    starting = True
     for e in errors.tolist():
         if not math.isfinite(e):  # the fixture's phase is not active: a new stretch next
-            starting, last = True, math.inf
+            beyond += approach
+            approach, starting, last = [], True, math.inf
             continue
         x = fixture.violation(e)
         if x <= slack:
-            starting = False
+            recovering += approach  # it got within: those ticks were its approach
+            approach, starting = [], False
         elif starting and x <= last + slack:
-            recovering.append(x)
+            approach.append(x)
             last = x
         else:
-            starting = False
-            beyond.append(x)
+            beyond += approach + [x]
+            approach, starting = [], False
+    beyond += approach  # a stretch still outside when the log ends
     return np.array(beyond), np.array(recovering)
 
 
