@@ -117,9 +117,12 @@ def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
     assert c.GetOutputPort("status").Eval(context)[0] == Status.INPUT_INVALID
     report = c.GetOutputPort("status_report").Eval(context)
     assert report.status == Status.INPUT_INVALID and "stale" in report.message
-    # The robot is pushed while holding: the command stays latched.
-    c.get_input_port(0).FixValue(context, np.r_[Q0 + 0.01, np.zeros(7)])
-    simulator.AdvanceTo(5.5 * H)
+    # The robot is pushed while holding, at half its rate limits: the command stays latched.
+    rate = c.problem.joint_limits.rate
+    for k in range(1, 6):
+        c.get_input_port(0).FixValue(context, np.r_[Q0 + 0.5 * rate * H * k, np.zeros(7)])
+        simulator.AdvanceTo((k + 0.5) * H)
+    pushed = Q0 + 2.5 * rate * H
     np.testing.assert_array_equal(c.GetOutputPort("joint_position_command").Eval(context), Q0)
     np.testing.assert_array_equal(c.GetOutputPort("joint_state_command").Eval(context)[7:], 0)
     # The input returns: motion resumes from the measured position.
@@ -127,7 +130,7 @@ def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
     simulator.AdvanceTo(6.5 * H)
     q_cmd = c.GetOutputPort("joint_position_command").Eval(context)
     assert c.GetOutputPort("status").Eval(context)[0] == Status.OK
-    assert 0 < np.max(np.abs(q_cmd - (Q0 + 0.01))) < 0.01
+    assert 0 < np.max(np.abs(q_cmd - pushed) / (rate * H)) <= 1.0 + 1e-9
 
 
 def test_the_first_report_of_each_hold_is_kept_with_its_time(arm, line):

@@ -331,19 +331,69 @@ def test_encoder_spikes_hold_where_the_robot_was_sent(tmp_path, monkeypatch):
         (0.1005, 0.1015, np.nan),  # tick 101: stage_x reads NaN
         (0.2005, 0.2015, 0.02),  # tick 201: stage_x reads 20 mm, a jump of ~19 mm
         (0.3005, 0.3015, -1e300),  # tick 301: an absurd reading
+        (0.3505, 0.3535, 0.02),  # ticks 351–353: the same spike, read three times
     ]
     harness.state_fault(lambda n: EncoderFault(n, 0, windows), scenario)
     log, metrics = harness.run(scenario)
     assert _ticks_with(log, Status.NON_FINITE) == [101]
-    # Into the spike and out of it: two readings that no joint could produce.
-    assert _ticks_with(log, Status.STATE_JUMP) == [201, 202, 301, 302]
-    assert metrics["status_counts"] == {"non_finite": 1, "state_jump": 4}
+    # A reading no joint could produce holds, and so does the same value read again: it is
+    # trusted only once it agrees with where the robot was sent (the next good reading).
+    assert _ticks_with(log, Status.STATE_JUMP) == [201, 301, 351, 352, 353]
+    assert metrics["status_counts"] == {"non_finite": 1, "state_jump": 5}
     # The robot (the command, on a kinematic robot) never follows the spike.
     _assert_steps_within_rate_limits(log, harness.simulation)
     k = list(_tick_index(log.t))
-    np.testing.assert_array_equal(log.q_cmd[k.index(202)], log.q_cmd[k.index(201)])
-    assert abs(log.q_cmd[k.index(203), 0] - log.q_cmd[k.index(201), 0]) < 1e-4
-    _assert_moving_along_the_line(log, harness.simulation, after_tick=302)
+    for spike in (201, 351, 352, 353):
+        np.testing.assert_array_equal(log.q_cmd[k.index(spike + 1)], log.q_cmd[k.index(spike)])
+    assert abs(log.q_cmd[k.index(355), 0] - log.q_cmd[k.index(351), 0]) < 1e-4
+    _assert_moving_along_the_line(log, harness.simulation, after_tick=354)
+
+
+def test_a_reading_that_stays_off_where_the_robot_was_sent_holds_until_the_end(
+    tmp_path, monkeypatch
+):
+    # stage_x reads 20 mm off from tick 201 on (an encoder that slipped, a corrupted offset):
+    # however long it persists, it never becomes the start of a step.
+    scenario = _scenario(tmp_path)
+    harness = Harness(monkeypatch)
+    harness.state_fault(lambda n: EncoderFault(n, 0, [(0.2005, 10.0, 0.02)]), scenario)
+    reports = []
+
+    def read_report(simulator, context):
+        controller = harness.simulation.controller
+        port = controller.GetOutputPort("status_report")
+        reports.append(port.Eval(controller.GetMyContextFromRoot(context)))
+
+    harness.at(0.3, read_report)
+    log, metrics = harness.run(scenario)
+    k = _tick_index(log.t)
+    assert _ticks_with(log, Status.STATE_JUMP) == list(range(201, int(k[-1])))
+    assert metrics["first_reports"]["state_jump"]["message"].startswith(
+        "the reading of ['stage_x'] jumped"
+    )
+    assert "has not come back to where the robot was sent" in reports[0].message
+    _assert_held_from(log, 201)
+
+
+def _assert_held_from(log, tick):
+    """The command logged from ``tick`` on is the one the hold latched there."""
+    k = _tick_index(log.t)
+    held = log.q_cmd[k >= tick]
+    np.testing.assert_array_equal(held, np.broadcast_to(log.q_cmd[k == tick][0], held.shape))
+
+
+def test_a_reading_after_an_outage_must_agree_with_where_the_robot_was_sent(tmp_path, monkeypatch):
+    # stage_x reads NaN for 0.2 s, then 20 mm off: within what the joint could travel in
+    # 0.2 s, but not where the hold kept the robot.
+    scenario = _scenario(tmp_path)
+    harness = Harness(monkeypatch)
+    windows = [(0.1005, 0.3005, np.nan), (0.3005, 10.0, 0.02)]
+    harness.state_fault(lambda n: EncoderFault(n, 0, windows), scenario)
+    log, metrics = harness.run(scenario)
+    k = _tick_index(log.t)
+    assert set(metrics["status_counts"]) == {"non_finite", "state_jump"}
+    assert _ticks_with(log, Status.STATE_JUMP) == list(range(301, int(k[-1])))
+    _assert_held_from(log, 101)
 
 
 def test_a_failing_solver_holds_on_its_ticks_and_the_robot_recovers(tmp_path, monkeypatch):

@@ -186,7 +186,9 @@ def test_a_joint_read_out_of_range_is_never_commanded_there(rig, drift):
         return MakeRobotStateMessage(rig.names, q, t)
 
     rig.run(until, message=message)
-    assert rig.status() == Status.STATE_OUT_OF_RANGE
+    # The jump holds until a reading agrees with where the robot was sent; the creep, once
+    # beyond the range.
+    assert rig.status() == (Status.STATE_OUT_OF_RANGE if drift else Status.STATE_JUMP)
     commands = np.array(rig.commands[sent:])
     assert np.all(commands <= limits.upper + margin) and np.all(commands >= limits.lower - margin)
     rig.run(until + 0.1)  # the reading is right again: the robot moves on

@@ -179,8 +179,9 @@ class VirtualFixtureController(LeafSystem):
         # has ≥ 1 fixture).
         self._errors_state = self.DeclareDiscreteState(np.full(num_fixtures, math.nan))
         self._goals_state = self.DeclareDiscreteState(np.full(max(num_goals, 1), math.nan))
-        # The previous tick's finite reading of q, and its time (−1: none), for the jump check.
-        self._reading_state = self.DeclareDiscreteState(np.r_[np.zeros(n), -1.0])
+        # The previous tick's trusted reading of q, its time (−1: none), and 1 while a jump is
+        # distrusted (until a reading agrees with where the robot was sent), for the jump check.
+        self._reading_state = self.DeclareDiscreteState(np.r_[np.zeros(n), -1.0, 0.0])
         limits = self.problem.joint_limits
         self._joint_names = limits.names
         self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
@@ -227,7 +228,7 @@ class VirtualFixtureController(LeafSystem):
             np.concatenate((q, np.zeros(self._n)))
         )
         state.get_mutable_discrete_state(self._reading_state).set_value(
-            np.r_[q, context.get_time()]
+            np.r_[q, context.get_time(), 0.0]
         )
         # The errors at the start, measured without a step, so that the first logged sample
         # (published before the first tick) is the robot's and not a placeholder.
@@ -261,7 +262,8 @@ class VirtualFixtureController(LeafSystem):
             behind = offset - clock[_SCHEDULE]
         overdue = behind > allowed  # behind the wall clock's schedule: a stall's catch-up
         clock[_LAST_TICK] = now
-        jump = self._Jump(q, now, discrete.get_mutable_vector(self._reading_state))
+        reading = discrete.get_mutable_vector(self._reading_state)
+        jump = self._Jump(q, now, reading, command[:n] + command[n:])
         start_q = q
         if self.step_from == "command" and jump is None:
             sent = command[:n] + command[n:]  # where the last command sent the robot
@@ -332,40 +334,68 @@ class VirtualFixtureController(LeafSystem):
         value = self._phase_port.Eval(context)[0]
         return round(value) if np.isfinite(value) else -1
 
-    def _Jump(self, q, now, reading) -> TickReport | None:
-        """A STATE_JUMP hold if a joint's reading moved faster than it can since the last one.
+    def _Jump(self, q, now, reading, sent) -> TickReport | None:
+        """A STATE_JUMP hold if a joint's reading moved faster than it can since the last
+        trusted one — and, after such a jump, until a reading agrees with ``sent`` (where the
+        last command sent the robot, which the hold keeps it at) within ``resync_steps``
+        rate-limited steps: a faulty value that persists is never trusted, and a robot truly
+        knocked away resumes once the servo has brought it back.
 
-        ``reading`` holds the previous finite reading and its time; it is updated here.
+        A non-finite reading (held as NON_FINITE by the problem) is distrusted the same way.
+        ``reading`` holds the last trusted finite reading, its time and the distrust flag; it is
+        updated here.
         """
         n = self._n
         # Python floats: seven joints are cheaper to compare one by one than as small arrays.
         reading_q = q.tolist()
-        if self.problem.safety.max_joint_jump_factor <= 0.0 or not math.isfinite(sum(reading_q)):
-            return None  # NaN and ±inf: the problem holds (NON_FINITE); the reading stays
-        previous = reading.get_mutable_value()
-        before = previous.tolist()
-        elapsed = max(now - before[n], self.control_period)
-        previous[:n] = q
-        previous[n] = now
-        if not before[n] >= 0.0:  # no reading yet
+        if self.problem.safety.max_joint_jump_factor <= 0.0:
             return None
-        if all(
+        previous = reading.get_mutable_value()
+        if not math.isfinite(sum(reading_q)):
+            # NaN and ±inf: the problem holds (NON_FINITE). The next finite reading must agree
+            # with where the robot was sent: over a long outage anything is within rate × time.
+            previous[n + 1] = 1.0
+            return None
+        before = previous.tolist()
+        if before[n + 1]:  # distrusted since a jump: trusted again once it agrees with `sent`
+            if np.all(np.abs(q - sent) <= self._resync):
+                previous[:n], previous[n], previous[n + 1] = q, now, 0.0
+                return None
+            return self._JumpReport(q, sent, now - before[n], since_jump=True)
+        elapsed = max(now - before[n], self.control_period)
+        if before[n] >= 0.0 and not all(
             abs(a - b) <= rate * elapsed
             for a, b, rate in zip(reading_q, before, self._jump_rate_list)
         ):
-            return None
-        moved = np.abs(q - before[:n])
-        jumped = np.flatnonzero(moved > self._jump_rate * elapsed)
+            previous[n + 1] = 1.0  # keep the last trusted reading and its time
+            return self._JumpReport(q, np.asarray(before[:n]), elapsed, since_jump=False)
+        previous[:n] = q
+        previous[n] = now
+        return None
+
+    def _JumpReport(self, q, reference, elapsed: float, *, since_jump: bool) -> TickReport:
+        """The STATE_JUMP report of a reading ``q`` that disagrees with ``reference`` (the
+        last trusted reading, ``elapsed`` s before; or, ``since_jump``, where the robot was
+        sent)."""
+        moved = np.abs(q - reference)
+        allowed = self._resync if since_jump else self._jump_rate * elapsed
+        jumped = np.flatnonzero(moved > allowed)
         worst = jumped[np.argmax(moved[jumped] / self.problem.joint_limits.rate[jumped])]
         names = [self._joint_names[i] for i in jumped]
-        return TickReport(
-            Status.STATE_JUMP,
-            (),
-            f"the reading of {names} jumped ({self._joint_names[worst]} by {moved[worst]:.3g} in "
-            f"{elapsed * 1e3:.3g} ms, over {self.problem.safety.max_joint_jump_factor:g}× its "
-            "rate limit): a sensor spike; holding where the robot was sent",
-            np.zeros(n),
-        )
+        if since_jump:
+            why = (
+                f"the reading of {names} has not come back to where the robot was sent since "
+                f"it jumped {elapsed * 1e3:.3g} ms ago ({self._joint_names[worst]} "
+                f"{moved[worst]:.3g} away): holding there until they agree"
+            )
+        else:
+            why = (
+                f"the reading of {names} jumped ({self._joint_names[worst]} by "
+                f"{moved[worst]:.3g} in {elapsed * 1e3:.3g} ms, over "
+                f"{self.problem.safety.max_joint_jump_factor:g}× its rate limit): a sensor "
+                "spike; holding where the robot was sent"
+            )
+        return TickReport(Status.STATE_JUMP, (), why, np.zeros(len(q)))
 
     def SetInitialCommand(self, context, q0) -> None:
         """Sets the command state to [q0; 0] (rad, m), e.g. before the first tick.
