@@ -9,6 +9,7 @@ from pydrake.solvers import SolutionResult
 from vf_drake import (
     FixtureError,
     FollowInput,
+    JointLimits,
     ModelError,
     MoveAlongLine,
     SafetyLimits,
@@ -244,3 +245,20 @@ def test_safety_limits_are_validated():
         SafetyLimits(max_input_speed=-1)
     with pytest.raises(FixtureError, match="min_singular_value must be a finite number ≥ 0"):
         SafetyLimits(min_singular_value=np.nan)
+
+
+@pytest.mark.parametrize(
+    "lower, upper, reading, out",
+    [
+        (-np.inf, 0.05, 0.12, False),  # 0.07 past its only limit: within 10 % of 1 m
+        (-np.inf, 0.05, 0.2, True),  # 0.15 past it
+        (-0.05, np.inf, -5.0, True),
+        (-np.inf, np.inf, 1e9, False),  # no limit: no range to leave
+    ],
+)
+def test_a_joint_limited_on_one_side_still_reads_out_of_range(lower, upper, reading, out):
+    limits = JointLimits([lower, -1.0], [upper, 1.0], [1.0, 1.0], names=["stage", "j2"])
+    why = limits.overrun(np.array([reading, 0.0]), 0.1)
+    assert (why is not None) == out
+    if out:
+        assert why.startswith(f"joint 'stage' reads {reading:.6g}, beyond its limits")
