@@ -11,6 +11,7 @@ from vf_drake import (
     FollowInput,
     JointLimits,
     MoveAlongLine,
+    SafetyLimits,
     SolverError,
     Status,
     StayOnPoint,
@@ -205,3 +206,37 @@ def test_a_damped_approach_acts_row_by_row_beside_a_row_that_recovers(tip, appro
     assert report.dq[0] == pytest.approx(0.0, abs=1e-9)  # row 0: no further out
     expected = -1e-4 if approach_time else -1e-3  # row 1: 1 − h/τ of its gap kept, or none
     assert report.dq[1] == pytest.approx(expected, abs=1e-9)
+
+
+class _OneRow(Fixture):
+    """|C Δq + d| ≤ ε in one row, the rows given to Solve directly."""
+
+    bound_dimension = 1
+
+    def compute_rows(self, kinematics, V_desired, period):
+        raise NotImplementedError
+
+
+@pytest.mark.parametrize("bound_tolerance", [1e-6, 1e-12])
+def test_a_fast_step_clipped_onto_the_box_still_holds_the_bound(tip, bound_tolerance):
+    """A case the review found: the active-set step holds the row and joint 0 sits a rounding
+    error past its box; clipped onto the box, the row moves 1.2e-9 out — more than the slack the
+    check had allowed. The rows are checked at the step returned, within a thousandth of
+    ``bound_tolerance``, whoever answers."""
+    rate = [0.004702534576988491, 0.008931711672468548, 0.41125443242825865]
+    limits = JointLimits(-np.ones(3), np.ones(3), rate, regularization=1e-6)
+    q = np.array([0.9229272493605518, 0.023838382577840322, 1.0])
+    rows = FixtureRows(
+        np.array([[0.24037598276992161, 0.13722355379943724, -0.03037932855863903]]),
+        np.array([3.556489065277372e-05]),
+        np.array([[0.04419617667505758, 0.6738501700823271, 0.07882298053393803]]),
+        np.array([-5.338018949566347e-07]),
+        0.0,
+    )
+    row = _OneRow("row", tip, tolerance=1e-5, recovery="strict")
+    safety = SafetyLimits(min_singular_value=0.0, bound_tolerance=bound_tolerance)
+    report = FixtureProgram([row], limits, safety=safety).Solve([rows], q, H)
+    assert report.status == Status.OK, report.message
+    e = float((rows.bound_matrix @ report.dq + rows.bound_offset)[0])
+    allowed = bound_tolerance if report.solver_called else 1e-3 * bound_tolerance
+    assert abs(e) - 1e-5 <= allowed

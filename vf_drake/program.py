@@ -93,9 +93,9 @@ MAX_UNCONSTRAINED_BACKOFF = 16
 #: Active-set iterations after the unconstrained try misses (rows join or leave the set).
 MAX_ACTIVE_SET_ITERATIONS = 8
 
-#: How far (m or rad) a step from the active-set guess may lie outside a bound or the joint box:
-#: rounding only, a thousandth of what the solver's step is allowed (``bound_tolerance``).
-ACTIVE_SET_SLACK = 1e-9
+#: How far a step from the active-set guess may lie outside a bound or the joint box, as a
+#: fraction of what the solver's step is allowed (``bound_tolerance``): rounding only.
+ACTIVE_SET_SLACK = 1e-3
 
 #: Fraction of ``bound_tolerance`` accepted while an approach bound equals the current error.
 RATCHET_FRACTION = 0.01
@@ -388,7 +388,8 @@ class FixtureProgram:
         to :data:`MAX_ACTIVE_SET_ITERATIONS` times) or, when one norm bound alone is violated,
         puts the bound's error on its sphere (:mod:`vf_drake.active_set`). Returns the step's
         report if the multipliers have an active bound's sign and every bound and the box hold
-        within :data:`ACTIVE_SET_SLACK` (KKT: the program's optimum), else None — the solver
+        within :data:`ACTIVE_SET_SLACK` of ``bound_tolerance`` (KKT: the program's optimum),
+        else None — the solver
         decides.
         """
         unit, C, d = terms.unit, terms.C, terms.d
@@ -437,17 +438,22 @@ class FixtureProgram:
     def _accept(self, dq, start, terms) -> tuple[TickReport | None, tuple]:
         """An active-set step dq (SI) checked: ``(report, left)``.
 
-        ``left`` is what dq leaves beyond :data:`ACTIVE_SET_SLACK` (a :meth:`_violated_rows`
-        result); ``report`` is the step's, or None if it leaves anything or fails the residual
-        check.
+        ``left`` is what dq leaves beyond :data:`ACTIVE_SET_SLACK` of ``bound_tolerance`` (a
+        :meth:`_violated_rows` result); ``report`` is the step's, or None if it leaves anything
+        or fails the residual check. Within the slack of a joint limit the step is clipped onto
+        it (it must not creep past), and the rows are checked again at the step returned.
         """
-        left = self._violated_rows(
-            dq, terms.C, terms.d, terms.radii, 1.0 / terms.unit, slack=ACTIVE_SET_SLACK
-        )
+        slack = ACTIVE_SET_SLACK * self.safety.bound_tolerance
+        C, d, radii, inv_unit = terms.C, terms.d, terms.radii, 1.0 / terms.unit
+        left = self._violated_rows(dq, C, d, radii, inv_unit, slack=slack)
         if left[0] or left[1]:
             return None, left
-        # Onto the box: within the slack of a limit, the step must not creep past it.
-        np.clip(dq, self._lo, self._hi, out=dq)
+        clipped = np.clip(dq, self._lo, self._hi)
+        if not np.array_equal(clipped, dq):
+            left = self._violated_rows(clipped, C, d, radii, inv_unit, slack=slack, box=False)
+            if left[0] or left[1]:
+                return None, left
+            dq = clipped
         elapsed_us = (time.perf_counter() - start) * 1e6
         return self._finish(dq, elapsed_us, terms, strict=True, bound_active=True), left
 
