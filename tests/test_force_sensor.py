@@ -204,5 +204,5 @@ def test_missing_sensor_frame_is_a_clear_error(model):
     config = replace(ForceSensorConfig(), sensor_frame="no_such_frame")
     with pytest.raises(ModelError) as e:
         ForceSensor(model.plant, TIP, config, period=H)
-    assert str(e.value).startswith("no body or frame named 'no_such_frame' in the robot model")
+    assert str(e.value).startswith("no body or frame named 'no_such_frame' in the plant")
     assert "'ft_sensor'" in str(e.value)

@@ -451,7 +451,7 @@ REFUSED_ON_BUILD = [
         {},
         "task_frames: [{name: tip, frame: needle_tip}]\n"
         f"task: !FixtureListTask {{fixtures: [{FIXTURE}]}}\n",
-        "task_frames[0].frame: no frame 'needle_tip' in the scene; valid choices:",
+        "task_frames[0].frame: no body or frame named 'needle_tip' in the plant; valid choices:",
     ),
     (
         "task_frame_on_a_phantom",

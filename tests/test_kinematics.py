@@ -6,7 +6,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vf_drake import FixtureError, ModelError, TaskFrame, TaskFrameEvaluator
 
-from mixed_arm import Q0
+from mixed_arm import Q0, mixed_arm_sdf
 
 FRAMES = [
     TaskFrame("tip", "tool"),
@@ -94,3 +94,31 @@ def test_unknown_model_instance_is_named(arm):
 def test_zero_axis_is_refused():
     with pytest.raises(FixtureError, match="axis_F must be a finite, non-zero vector"):
         TaskFrame("x", "tool", axis_F=(0.0, 0.0, 0.0))
+
+
+def _two_arms():
+    """Two mixed arms side by side: every frame name is in both models."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    for name in ("left", "right"):
+        (instance,) = Parser(plant, name).AddModelsFromString(mixed_arm_sdf(), "sdf")
+        plant.RenameModelInstance(instance, name)  # its file welds it to the world
+    plant.Finalize()
+    return plant
+
+
+def test_a_frame_in_several_models_is_named_with_its_model():
+    plant = _two_arms()
+    with pytest.raises(ModelError) as info:
+        TaskFrameEvaluator(plant, TaskFrame("x", "tool"))
+    assert str(info.value) == (
+        "a frame named 'tool' is in several models; name one: 'left::tool' or 'right::tool'"
+    )
+    q = np.concatenate((Q0, Q0))
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    right = TaskFrameEvaluator(plant, TaskFrame("x", "right::tool")).CalcPose(context)
+    expected = plant.GetFrameByName("tool", plant.GetModelInstanceByName("right"))
+    np.testing.assert_allclose(right.p_WF, expected.CalcPoseInWorld(context).translation())

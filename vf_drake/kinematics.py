@@ -131,7 +131,10 @@ def checked_positions(q, n: int) -> np.ndarray:
 
 
 def _find_frame(plant, name: str, model_instance: str | None):
-    """Returns the plant frame (or body frame) called ``name``, with a clear error if absent."""
+    """Returns the plant frame (or body frame) called ``name`` (``model::frame`` to name its
+    model instance), with a clear error if it is absent or several models have one."""
+    if model_instance is None and "::" in name:
+        model_instance, _, name = name.rpartition("::")
     if model_instance is not None:
         if not plant.HasModelInstanceNamed(model_instance):
             instances = [
@@ -144,20 +147,40 @@ def _find_frame(plant, name: str, model_instance: str | None):
         instance = plant.GetModelInstanceByName(model_instance)
         if plant.HasFrameNamed(name, instance):
             return plant.GetFrameByName(name, instance)
-    elif plant.HasFrameNamed(name):
-        return plant.GetFrameByName(name)
+    else:
+        owners = [
+            ModelInstanceIndex(i)
+            for i in range(plant.num_model_instances())
+            if plant.HasFrameNamed(name, ModelInstanceIndex(i))
+        ]
+        if len(owners) == 1:
+            return plant.GetFrameByName(name, owners[0])
+        if owners:
+            scoped = [f"{plant.GetModelInstanceName(i)}::{name}" for i in owners]
+            raise ModelError(
+                f"a frame named '{name}' is in several models; name one: {format_choices(scoped)}"
+            )
     raise ModelError(
-        f"no body or frame named '{name}' in the robot model; "
+        f"no body or frame named '{name}' in the plant; "
         f"valid choices: {format_choices(frame_names(plant))}"
     )
 
 
 def frame_names(plant) -> list[str]:
-    """Returns the names of every frame of the plant except the world's, sorted."""
-    names = {plant.get_frame(FrameIndex(i)).name() for i in range(plant.num_frames())}
-    names.discard("world")
-    names.discard("")
-    return sorted(names)
+    """Returns the names of the plant's frames a user would name, sorted: every body's and
+    every frame of a model file, without the world's, a model's own (``__model__``) or the
+    offset frames Drake makes for joints (``elbow_parent``, ``*_welds_to_*``)."""
+    joint_frames = set()
+    for i in range(plant.num_joints()):
+        joint = plant.get_joint(JointIndex(i))
+        joint_frames |= {joint.frame_on_parent().index(), joint.frame_on_child().index()}
+    names = set()
+    for i in range(plant.num_frames()):
+        frame = plant.get_frame(FrameIndex(i))
+        if frame.index() in joint_frames and not frame.is_body_frame():
+            continue
+        names.add(frame.name())
+    return sorted(names - {"world", "", "__model__"})
 
 
 def check_one_dof_joints(plant) -> None:

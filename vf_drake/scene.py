@@ -15,12 +15,12 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import FrameIndex, ModelInstanceIndex
+from pydrake.multibody.tree import ModelInstanceIndex
 
 from vf_drake.checks import pose
 from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
 from vf_drake.errors import ModelError, ScenarioError, first_line, format_choices
-from vf_drake.kinematics import frame_names, joint_names
+from vf_drake.kinematics import _find_frame, joint_names
 from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser
 
 
@@ -166,27 +166,20 @@ def AddScene(
     plant.Finalize()
     if scene_graph is not None and (moving := MovingHalfSpaces(scene_graph.model_inspector())):
         raise ModelError(MovingHalfSpaceMessage(moving))
-    known = frame_names(plant)
     for i, task_frame in enumerate(scenario.task_frames):
-        if task_frame.frame and task_frame.frame not in known:
-            raise ModelError(
-                f"task_frames[{i}].frame: no frame '{task_frame.frame}' in the scene; "
-                f"valid choices: {format_choices(known)}"
-            )
-        if task_frame.frame and _Anchored(plant, task_frame.frame):
+        if not task_frame.frame:
+            continue
+        try:
+            frame = _find_frame(plant, task_frame.frame, None)
+        except ModelError as e:
+            raise ModelError(f"task_frames[{i}].frame: {e}") from None
+        if plant.IsAnchored(frame.body()):
             # Its Jacobian is zero: every fixture on it would hold as near-singular.
             raise ModelError(
                 f"task_frames[{i}].frame: '{task_frame.frame}' is fixed to the world (no joint "
                 "moves it); a task frame must be on the robot's moving links or the tool"
             )
     return Scene(plant, robot, tool, phantoms)
-
-
-def _Anchored(plant: MultibodyPlant, name: str) -> bool:
-    """Whether every frame named ``name`` is on a body welded to the world."""
-    frames = [plant.get_frame(FrameIndex(i)) for i in range(plant.num_frames())]
-    bodies = [frame.body() for frame in frames if frame.name() == name]
-    return bool(bodies) and all(plant.IsAnchored(body) for body in bodies)
 
 
 def _AddMissingActuators(plant: MultibodyPlant, instances) -> None:
