@@ -46,6 +46,13 @@ REFUSED_ON_LOAD = [
     ("robot_null", "robot: null\n", "field 'robot': expected a mapping of RobotConfig"),
     ("frames_mapping", "task_frames: {a: 1}\n", "field 'task_frames': expected a list"),
     (
+        "task_without_its_tag",
+        "task: {tip_frame: tool_tip, pivot: [0, 0, 0.29], direction: [0, 0, -1]}\n",
+        "field 'task.tip_frame': unknown field of FixtureListTask; valid choices: 'fixtures', "
+        "'command_frame', 'velocity', 'angular_velocity' or 'reverse_period' (untagged, a "
+        "mapping here is a FixtureListTask; for another type give its tag: '!VirtualRcmTask')",
+    ),
+    (
         "joint_string",
         "robot: {initial_positions: {stage_x: far}}\n",
         "field 'robot.initial_positions.stage_x': expected a number; got 'far'",

@@ -127,7 +127,21 @@ def _find_problem(value, schema, path: str) -> str | None:
             )
         tag = value.get("!")
         if tag is None:
-            return _find_problem(value, options[0], path)
+            found = _find_problem(value, options[0], path)
+            # Keys another type has: its tag is missing (YAML takes the first type untagged).
+            fits = [
+                n
+                for n, o in by_name.items()
+                if o is not options[0]
+                and dataclasses.is_dataclass(o)
+                and set(value) <= {f.name for f in dataclasses.fields(o)}
+            ]
+            if found and fits:
+                found += (
+                    f" (untagged, a mapping here is a {options[0].__name__}; for another type "
+                    f"give its tag: {format_choices('!' + n for n in fits)})"
+                )
+            return found
         if tag not in by_name:
             return (
                 f"field '{label}': unknown type tag '!{tag}'; valid choices: "
