@@ -36,7 +36,9 @@ def main(argv=None) -> int:
 
 
 def _parser():
-    parser = argparse.ArgumentParser(prog="vf-drake", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="vf-drake", description=__doc__.splitlines()[0].replace("``", "")
+    )
     sub = parser.add_subparsers(title="commands")
 
     simulate = sub.add_parser("simulate", help="simulate a scenario and report its metrics")

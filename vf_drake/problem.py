@@ -257,7 +257,11 @@ class VirtualFixtureProblem:
         if not period_ok:
             finite_positive(period, "the period", "s")
         if not math.isfinite(float(q.sum())):
-            return self._Held(Status.NON_FINITE, "the measured joint positions are not finite")
+            return self._Held(
+                Status.NON_FINITE,
+                "the measured joint positions are not finite (over LCM: a robot state "
+                "missing, stale or malformed)",
+            )
         overrun = self.joint_limits.overrun(q, self.safety.max_limit_overrun)
         if overrun is not None:
             return self._Held(Status.STATE_OUT_OF_RANGE, f"{overrun}: an encoder fault")
