@@ -240,3 +240,42 @@ def test_a_fast_step_clipped_onto_the_box_still_holds_the_bound(tip, bound_toler
     e = float((rows.bound_matrix @ report.dq + rows.bound_offset)[0])
     allowed = bound_tolerance if report.solver_called else 1e-3 * bound_tolerance
     assert abs(e) - 1e-5 <= allowed
+
+
+class _Tube(Fixture):
+    """A user's 2-D bound whose rows are given by the test."""
+
+    bound_dimension = 2
+
+    def compute_rows(self, kinematics, V_desired, period):
+        raise NotImplementedError
+
+
+@pytest.mark.parametrize(
+    "field, value, shape",
+    [
+        ("bound_offset", np.zeros(1), "(1,); expected (2,)"),  # had bounded the wrong rows
+        ("bound_offset", np.float64(0.0), "(); expected (2,)"),
+        ("objective_target", np.zeros(1), "(1,); expected (3,)"),
+        ("bound_matrix", np.zeros((3, 2)), "(3, 2); expected (2, 2)"),
+        ("objective_matrix", np.zeros((3, 5)), "(3, 5); expected (3, 2)"),
+    ],
+)
+def test_a_fixture_whose_rows_are_misshapen_is_named(tip, field, value, shape):
+    limits = JointLimits([-1.0, -1.0], [1.0, 1.0], [10.0, 10.0])
+    program = FixtureProgram([_Tube("tube", tip, tolerance=1e-3)], limits)
+    good = dict(
+        objective_matrix=np.eye(3, 2),
+        objective_target=np.zeros(3),
+        bound_matrix=np.eye(2),
+        bound_offset=np.zeros(2),
+        error=0.0,
+    )
+    assert program.Solve([FixtureRows(**good)], np.zeros(2), H).status == Status.OK
+    rows = FixtureRows(**{**good, field: value})
+    with pytest.raises(FixtureError) as info:
+        program.Solve([rows], np.zeros(2), H)
+    assert str(info.value) == (
+        f"fixture 'tube': compute_rows returned {field} of shape {shape} "
+        "(bound_dimension 2, 2 joints)"
+    )

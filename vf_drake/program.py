@@ -97,6 +97,9 @@ MAX_ACTIVE_SET_ITERATIONS = 8
 #: fraction of what the solver's step is allowed (``bound_tolerance``): rounding only.
 ACTIVE_SET_SLACK = 1e-3
 
+#: The arrays of a :class:`~vf_drake.fixtures.base.FixtureRows`, whose shapes are checked.
+_ROW_FIELDS = ("objective_matrix", "objective_target", "bound_matrix", "bound_offset")
+
 #: Fraction of ``bound_tolerance`` accepted while an approach bound equals the current error.
 RATCHET_FRACTION = 0.01
 
@@ -256,6 +259,30 @@ class FixtureProgram:
         self._hi = np.zeros(n)
         self._eye = np.eye(n)  # the box's rows, for the active-set guess
 
+    def _CheckRowShapes(self, rows) -> None:
+        """Raises a FixtureError naming the first fixture whose rows have the wrong shapes (a
+        fixture of the user's: bound_dimension rows of n joints, a target per objective row)."""
+        n = self.num_joints
+        if len(rows) != len(self._slots):
+            raise FixtureError(f"{len(rows)} fixtures' rows for {len(self._slots)} fixtures")
+        for slot, r in zip(self._slots, rows):
+            k = slot.dim
+            shapes = {name: np.shape(getattr(r, name, None)) for name in _ROW_FIELDS}
+            k_o = shapes["objective_matrix"][:1]
+            expected = {
+                "objective_matrix": k_o + (n,),
+                "objective_target": k_o,
+                "bound_matrix": (k, n),
+                "bound_offset": (k,),
+            }
+            for name, shape in shapes.items():
+                if len(expected[name]) != len(shape) or shape != expected[name]:
+                    raise FixtureError(
+                        f"fixture '{slot.fixture.name}': compute_rows returned {name} of shape "
+                        f"{shape}; expected {expected[name]} (bound_dimension {k}, {n} joints)"
+                    )
+        raise FixtureError("the fixtures' rows do not stack")  # only reached on a bug of ours
+
     @property
     def num_constraint_rows(self) -> int:
         """Rows of all fixture bounds (a Lorentz cone of dimension k counts k + 1)."""
@@ -282,19 +309,27 @@ class FixtureProgram:
             A :class:`TickReport`; its ``dq`` is zero unless its status moves the robot.
         """
         # The objective's rows, each scaled by √w_i, stacked.
-        if self._unit_weights:
-            M = np.concatenate([r.objective_matrix for r in rows])
-            t = np.concatenate([r.objective_target for r in rows])
-        else:
-            M = np.concatenate([r.objective_matrix * w for r, w in zip(rows, self._root_weights)])
-            t = np.concatenate([r.objective_target * w for r, w in zip(rows, self._root_weights)])
-        C = np.concatenate([r.bound_matrix for r in rows])
-        d = np.concatenate([r.bound_offset for r in rows])
-        if C.shape[0] != self._bound_rows:
-            raise FixtureError(
-                f"fixtures returned {C.shape[0]} bound rows, their bound_dimension say "
-                f"{self._bound_rows}"
-            )
+        try:
+            if self._unit_weights:
+                M = np.concatenate([r.objective_matrix for r in rows])
+                t = np.concatenate([r.objective_target for r in rows])
+            else:
+                weights = self._root_weights
+                M = np.concatenate([r.objective_matrix * w for r, w in zip(rows, weights)])
+                t = np.concatenate([r.objective_target * w for r, w in zip(rows, weights)])
+            C = np.concatenate([r.bound_matrix for r in rows])
+            d = np.concatenate([r.bound_offset for r in rows])
+        except (ValueError, TypeError, AttributeError):
+            self._CheckRowShapes(rows)
+            raise
+        n = self.num_joints
+        if (
+            C.shape != (self._bound_rows, n)
+            or d.shape != (self._bound_rows,)
+            or M.shape[1:] != (n,)
+            or t.shape != M.shape[:1]
+        ):
+            self._CheckRowShapes(rows)
         # One sum of squares over everything: NaN, ±inf, and values so absurd (≳ 1e154) that
         # the program's products overflow (a prismatic joint read as 1e300 m) all show up.
         tt = float(t @ t)
