@@ -37,8 +37,8 @@ task: !VirtualRcmTask
   sweep_period: 8.0               # s per revolution: 1.25 revolutions in 10 s
   start: on_cone
 control_period: 0.001
-# Kinematic by default (the getting-started notebook and several tests rely on it); the targets
-# are measured on the dynamic plant with --plant dynamic.
+# The dynamic plant (MultibodyPlant and PD servo), on which the targets are measured;
+# --plant kinematic for a robot that follows each command exactly.
 plant: {mode: dynamic, time_step: 0.001}
 duration: 10.0
 seed: 0

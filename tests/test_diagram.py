@@ -14,6 +14,8 @@ from vf_drake.metrics import FormatMetrics
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import RunScenario
 
+from users_arm import ThreeJointUrdf
+
 SCENARIOS = sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml"))
 
 
@@ -208,39 +210,6 @@ def test_a_damped_approach_keeps_a_dynamic_robot_above_the_plane(tmp_path):
     assert result.metrics["beyond_tolerance"] == {}  # within the solver's 1 µm slack
 
 
-def _three_joint_urdf(transmissions) -> str:
-    """A 3-joint arm (revolute, prismatic, revolute) in URDF, with a ``<transmission>`` for
-    each joint of ``transmissions``, in that order."""
-    inertial = (
-        '<inertial><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0"'
-        ' ixz="0" iyz="0"/></inertial>'
-    )
-    chain = [
-        ("j1", "revolute", "0 0 1"),
-        ("j2", "prismatic", "1 0 0"),
-        ("j3", "revolute", "0 1 0"),
-    ]
-    parts = ['<robot name="users_arm">', f'<link name="base">{inertial}</link>']
-    for i, (name, kind, axis) in enumerate(chain, start=1):
-        parent = "base" if i == 1 else f"l{i - 1}"
-        parts.append(f'<link name="l{i}">{inertial}</link>')
-        parts.append(
-            f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="l{i}"/>'
-            f'<origin xyz="0 0 0.1"/><axis xyz="{axis}"/>'
-            '<limit lower="-0.5" upper="0.5" velocity="0.5" effort="50"/></joint>'
-        )
-    parts.append(
-        '<link name="flange"/><joint name="flange_weld" type="fixed"><parent link="l3"/>'
-        '<child link="flange"/><origin xyz="0 0 0.1"/></joint>'
-    )
-    parts += [
-        f'<transmission name="t_{joint}"><type>transmission_interface/SimpleTransmission</type>'
-        f'<joint name="{joint}"/><actuator name="motor_{joint}"/></transmission>'
-        for joint in transmissions
-    ]
-    return "\n".join([*parts, "</robot>"])
-
-
 @pytest.mark.parametrize(
     "transmissions",
     [("j3", "j2", "j1"), ("j3", "j1"), ()],
@@ -251,7 +220,7 @@ def test_a_users_urdf_runs_on_the_dynamic_plant_whatever_its_actuators(tmp_path,
     (the plant takes it in the actuators' order), and a joint without one gets one. Before, the
     reversed order drove j1 toward j3's set-point (held as a state jump on the first tick), and
     a missing actuator failed to build."""
-    (tmp_path / "users_arm.urdf").write_text(_three_joint_urdf(transmissions))
+    (tmp_path / "users_arm.urdf").write_text(ThreeJointUrdf(transmissions))
     path = tmp_path / "users_arm.yaml"
     path.write_text(
         """

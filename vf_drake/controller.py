@@ -92,7 +92,11 @@ class VirtualFixtureController(LeafSystem):
     move again; a hold on a non-finite or jumping reading (``STATE_JUMP``: a joint read moving
     faster than ``safety.max_joint_jump_factor`` × its rate limit), or on one far beyond the
     joint's range (``STATE_OUT_OF_RANGE``: by more than ``safety.max_limit_overrun`` of it),
-    latches the last commanded position instead, so a faulty reading is never commanded.
+    latches the last commanded position instead, so a faulty reading is never commanded. After
+    a jump or a non-finite reading, the readings stay distrusted (``STATE_JUMP``) until one
+    agrees with that position within ``resync_steps`` rate-limited steps: a bad value read
+    twice is not trusted the second time, and a robot truly knocked away resumes once its servo
+    has brought it back.
 
     Where each step starts (``step_from``): the paper's controller solves at the measured q and
     commands q + Δq, which is exact for a robot that reaches each command within the period (a

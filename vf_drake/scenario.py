@@ -4,7 +4,7 @@ A scenario names the robot (any model file: a ``package://`` URL or a path), its
 initial joint positions, the tool, the phantoms, the task frames, the task (a list of fixtures,
 or one of the applications), the input source, the control period, the plant mode, the noise,
 the duration and the seed. Every value is SI (m, rad, s) unless its key names another unit
-(``..._deg``, ``..._mm``).
+(``..._deg``).
 
 :func:`LoadScenario` reads a file with :func:`pydrake.common.yaml.yaml_load_typed` (a safe
 loader: no code runs from YAML) and checks every value; a bad file raises
