@@ -245,6 +245,7 @@ class FixtureProgram:
             slot.start, slot.stop = offset, offset + slot.dim
             offset = slot.stop
         self._bound_rows = offset
+        self._C_shape, self._d_shape = (offset, n), (offset,)  # the rows' stacked shapes
         self._bounded = [s for s in self._slots if s.kind != "none"]
         self._root_weights = [float(np.sqrt(f.weight)) for f in self.fixtures]
         self._unit_weights = all(f.weight == 1.0 for f in self.fixtures)
@@ -323,12 +324,10 @@ class FixtureProgram:
         except (ValueError, TypeError, AttributeError):
             self._CheckRowShapes(rows)
             raise
-        n = self.num_joints
         if (
-            C.shape != (self._bound_rows, n)
-            or d.shape != (self._bound_rows,)
-            or M.shape[1:] != (n,)
-            or t.shape != M.shape[:1]
+            C.shape != self._C_shape
+            or d.shape != self._d_shape
+            or M.shape != (t.shape[0], self.num_joints)
         ):
             self._CheckRowShapes(rows)
         # One sum of squares over everything: NaN, ±inf, and values so absurd (≳ 1e154) that
@@ -508,12 +507,12 @@ class FixtureProgram:
         left = self._violated_rows(dq, C, d, radii, inv_unit, slack=slack)
         if left[0] or left[1]:
             return None, left
-        clipped = np.clip(dq, self._lo, self._hi)
-        if not np.array_equal(clipped, dq):
-            left = self._violated_rows(clipped, C, d, radii, inv_unit, slack=slack, box=False)
+        lo, hi = self._lo, self._hi
+        if float(np.maximum(lo - dq, dq - hi).max()) > 0.0:
+            dq = np.clip(dq, lo, hi)
+            left = self._violated_rows(dq, C, d, radii, inv_unit, slack=slack, box=False)
             if left[0] or left[1]:
                 return None, left
-            dq = clipped
         elapsed_us = (time.perf_counter() - start) * 1e6
         return self._finish(dq, elapsed_us, terms, strict=True, bound_active=True), left
 
