@@ -504,8 +504,7 @@ REFUSED_ON_BUILD = [
         "rate_limit_of_no_joint",
         {},
         "robot: {rate_limits: {elbow: 1.0}}\n" + TASK,
-        "field 'robot': joint limits: no joint 'elbow' to set a rate limit on; valid choices: "
-        "'stage_x'",
+        "field 'robot.rate_limits.elbow': no joint 'elbow'; valid choices: 'stage_x'",
     ),
     (
         "approach_time_on_a_ball",

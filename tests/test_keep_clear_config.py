@@ -149,7 +149,7 @@ def test_names_must_be_unique_and_bodies_must_exist():
     missing = LoadScenarioText(PUSH % ("kinematic", "keep_clear: [{name: k, forbidden: [table]}]"))
     with pytest.raises(
         ScenarioError,
-        match=r"field 'keep_clear\[0\]': fixture 'k': forbidden_bodies: no body 'table'",
+        match=r"field 'keep_clear\[0\]': fixture 'k': forbidden: no body 'table'",
     ):
         BuildSimulation(missing)
     config = KeepClearConfig(name="k")

@@ -35,7 +35,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
-from vf_drake.errors import FixtureError, ScenarioError
+from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
@@ -300,6 +300,15 @@ def ControlJointLimits(scenario, plant) -> JointLimits:
             has none, nor ``rate_limits``) or ``rate_limits`` names no joint of the robot.
     """
     robot = scenario.robot
+    origin = getattr(scenario, "source_path", "")
+    names = joint_names(plant)
+    for name in robot.rate_limits or {}:
+        if name not in names:
+            where = f"{origin}: " if origin else ""
+            raise ScenarioError(
+                f"{where}field 'robot.rate_limits.{name}': no joint '{name}'; valid choices: "
+                f"{format_choices(names)}"
+            )
     try:
         return JointLimits.FromPlant(
             plant,
@@ -308,7 +317,6 @@ def ControlJointLimits(scenario, plant) -> JointLimits:
             rates=robot.rate_limits,
         )
     except FixtureError as e:
-        origin = getattr(scenario, "source_path", "")
         raise ScenarioError(f"{origin}: field 'robot': {e}" if origin else str(e)) from None
 
 

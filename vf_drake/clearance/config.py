@@ -20,7 +20,7 @@ from vf_drake.checks import non_negative, positive
 from vf_drake.clearance.query import BROADPHASES, NARROWPHASES
 from vf_drake.errors import FixtureError, ScenarioError, format_choices
 from vf_drake.fixtures.base import RECOVERIES
-from vf_drake.fixtures.keep_clear import KeepClear
+from vf_drake.fixtures.keep_clear import KeepClear, _find_bodies
 from vf_drake.problem import Phase
 
 
@@ -118,14 +118,15 @@ def BuildKeepClear(config: KeepClearConfig, plant, scene, *, field_name: str) ->
             )
         robot = _scoped_bodies(plant, scene.tool)
     forbidden = None
-    if config.forbidden:
-        forbidden = []
-        for name in config.forbidden:
-            if name in scene.phantoms:
-                forbidden += _scoped_bodies(plant, scene.phantoms[name])
-            else:
-                forbidden.append(name)
     try:
+        if config.forbidden:
+            forbidden = []
+            for name in config.forbidden:
+                if name in scene.phantoms:
+                    forbidden += _scoped_bodies(plant, scene.phantoms[name])
+                else:  # checked here, so that the message names this entry's key
+                    _find_bodies(plant, config.name, "forbidden", [name])
+                    forbidden.append(name)
         return KeepClear(
             config.name,
             plant,
