@@ -309,3 +309,28 @@ def test_the_solvers_step_is_polished_to_the_fast_paths_optimum(arm, tip, tip_ki
             np.testing.assert_allclose(b.dq, a.dq, atol=1e-9)
             compared += 1
     assert compared >= 30
+
+
+class _ObjectiveOnly(Fixture):
+    """An objective-only ingredient; its rows are given to Solve directly."""
+
+    bound_dimension = 0
+
+    def compute_rows(self, kinematics, V_desired, period):
+        raise NotImplementedError
+
+
+def test_an_active_set_step_short_of_the_rows_it_holds_is_left_to_the_solver(tip):
+    """A case the review found: Q as ill-conditioned as the fast path admits (κ ≈ 1e12), only
+    the joint box active. Held at equality, the box rows were missed by 4.5e-5 of the step, so
+    the step lay inside the box, passed, and was reported as the optimum; now the rows held must
+    be on their bounds, and the solver decides."""
+    rate = [0.6146867490865527, 0.0013648808340184684]
+    limits = JointLimits([-1.0, -1.0], [1.0, 1.0], rate, regularization=1e-6)
+    q = np.array([-0.3123445436514882, -0.2527226483513272])
+    M = np.array([[0.7634456303097622, 0.517311514209791]])
+    t = np.array([-0.0012037697360522336])
+    program = FixtureProgram([_ObjectiveOnly("objective", tip, tolerance=0.0)], limits)
+    report = program.Solve([FixtureRows(M, t, np.zeros((0, 2)), np.zeros(0), 0.0)], q, H)
+    assert report.status == Status.OK, report.message
+    assert report.solver_called

@@ -453,6 +453,7 @@ class FixtureProgram:
         """
         unit, C, d = terms.unit, terms.C, terms.d
         inv_unit = 1.0 / unit
+        on_bound = ACTIVE_SET_SLACK * self.safety.bound_tolerance * inv_unit
         active, spheres = violated
         if spheres:
             if active or len(spheres) > 1:
@@ -470,15 +471,16 @@ class FixtureProgram:
                 return None
             keys = list(active)
             values = [active[k] for k in keys]
-            step = EqualityStep(
-                factor,
-                x0,
-                np.array([row for row, _, _ in values]),
-                np.array([g for _, g, _ in values]),
-            )
+            A = np.array([row for row, _, _ in values])
+            held = np.array([g for _, g, _ in values])
+            step = EqualityStep(factor, x0, A, held)
             if step is None:
                 return None
             x, nu = step
+            # The rows held must be on their bounds: an ill-conditioned Q can stop the step
+            # short of them (inside, so feasible, but not the optimum the signs certify).
+            if float(np.abs(A @ x - held).max()) > on_bound:
+                return None
             # An upper row's multiplier is −ν, a lower row's +ν; both must be ≥ 0.
             wrong = [k for k, (_, _, side), v in zip(keys, values, nu.tolist()) if side * v > 0]
             if wrong:
