@@ -100,7 +100,9 @@ def test_the_tool_follows_a_real_sensor_and_holds_when_it_falls_silent():
     assert rig.status() == Status.INPUT_INVALID
     np.testing.assert_array_equal(rig.q(), q0)
 
-    rig.run(0.07, f_W=np.zeros(3))  # the hand off the handle: the first reading is the tare
+    rig.run(0.05, f_W=np.zeros(3))  # the hand off the handle: 50 ms of readings are the tare
+    assert rig.status() == Status.INPUT_INVALID
+    rig.run(0.1, f_W=np.zeros(3))
     assert rig.status() == Status.OK
     assert np.linalg.norm(rig.tip() - tip0) < 1e-9  # tared: the handle's weight is no push
 
@@ -193,7 +195,7 @@ def test_the_handles_weight_is_taken_off_as_the_sensor_tilts():
     q1[3] += 0.5  # rcm_a: tilt the tool
     mass, com = PAYLOAD["payload_mass"], PAYLOAD["payload_com"]
     steps = [
-        (q0, payload_weight_S(plant, q0, mass, com) + BIAS, 0.01),
+        (q0, payload_weight_S(plant, q0, mass, com) + BIAS, 0.06),  # the tare's 50 ms
         (q1, payload_weight_S(plant, q1, mass, com) + BIAS, 2.0),
     ]
     config = replace(ForceSensorConfig(), source="lcm", **PAYLOAD)
@@ -208,16 +210,36 @@ def test_the_handles_weight_is_taken_off_as_the_sensor_tilts():
     assert np.linalg.norm(user_input[3:]) > 3e-3  # m/s of drift
 
 
-def test_the_sensor_is_tared_on_its_first_good_reading_and_invalid_until_then():
+def test_the_sensor_is_tared_on_still_good_readings_and_invalid_until_then():
     model = MakeControlModel(LoadScenario(DIAGRAMS / "virtual_rcm.yaml"))
     plant, q0 = model.plant, model.q0
     config = replace(ForceSensorConfig(), source="lcm")
     saturated = np.r_[np.zeros(3), 50.0, 0.0, 0.0]
     _, _, valid = sensor_at(plant, config, [(q0, saturated, 0.01)])
     assert valid[0] == 0.0  # a saturated reading is no tare
-    measured, _, valid = sensor_at(plant, config, [(q0, saturated, 0.01), (q0, BIAS, 0.02)])
+    steps = [(q0, saturated, 0.01), (q0, BIAS, 0.03)]
+    _, _, valid = sensor_at(plant, config, steps)
+    assert valid[0] == 0.0  # 20 ms of good readings: not yet the tare's 50
+    measured, _, valid = sensor_at(plant, config, [*steps, (q0, BIAS, 0.08)])
     assert valid[0] == 1.0
     np.testing.assert_allclose(measured, 0.0, atol=1e-15)  # the bias is the tare
+
+
+def test_a_spike_while_taring_is_not_tared():
+    """One 5 N reading among the tare's: taken as the tare, it had sent the tool off at
+    20 mm/s with nobody on the handle (found by review). The readings spread farther than
+    tare_stillness, so the tare begins again after it."""
+    model = MakeControlModel(LoadScenario(DIAGRAMS / "virtual_rcm.yaml"))
+    plant, q0 = model.plant, model.q0
+    config = replace(ForceSensorConfig(), source="lcm")
+    spike = BIAS + np.r_[np.zeros(3), 5.0, 0.0, 0.0]
+    steps = [(q0, spike, 0.0015), (q0, BIAS, 0.04)]  # the spike is the first reading
+    _, _, valid = sensor_at(plant, config, steps)
+    assert valid[0] == 0.0  # begun again after it: not yet 50 ms
+    measured, user_input, valid = sensor_at(plant, config, [*steps, (q0, BIAS, 0.1)])
+    assert valid[0] == 1.0
+    np.testing.assert_allclose(measured, 0.0, atol=1e-15)
+    np.testing.assert_allclose(user_input, 0.0, atol=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -276,3 +298,18 @@ def test_a_master_over_lcm_with_a_bad_url_fails_on_load():
     text = FREE_TASK + "input: {source: master, master: {source: lcm, lcm_url: 'mem://'}}\n"
     with pytest.raises(ScenarioError, match=r"field 'input\.master\.lcm_url'"):
         CheckScenario(LoadScenarioText(text))
+
+
+def test_a_robot_state_not_finite_makes_the_reading_invalid_without_aborting():
+    """Fed the measured state, which reads NaN while it is stale over LCM, the sensor had
+    passed it to Drake's SetPositions, which aborts the process (found by review)."""
+    model = MakeControlModel(LoadScenario(DIAGRAMS / "virtual_rcm.yaml"))
+    plant, q0 = model.plant, model.q0
+    config = replace(ForceSensorConfig(), source="lcm")
+    stale = np.full_like(q0, np.nan)
+    steps = [(q0, BIAS, 0.06), (stale, BIAS, 0.07)]
+    _, user_input, valid = sensor_at(plant, config, steps)
+    assert valid[0] == 0.0  # the controller holds on it
+    assert np.all(np.isfinite(user_input))
+    _, _, valid = sensor_at(plant, config, [*steps, (q0, BIAS, 0.08)])
+    assert valid[0] == 1.0  # and good again with the state

@@ -8,6 +8,7 @@ respect to the joint increments Δq.
 Spatial vectors follow Drake's order [ω; v] (rotation first); the paper writes [p; r].
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,6 +114,16 @@ class TaskFrameEvaluator:
         X_WF = X_WF.GetAsMatrix34()
         R_WF = X_WF[:, :3]
         return FrameKinematics(X_WF[:, 3], R_WF, R_WF @ self._axis_F, None)
+
+
+def SetFinitePositions(plant, plant_context, q) -> bool:
+    """``plant.SetPositions(plant_context, q)`` if every entry of q is finite, and whether it
+    was: Drake's ``SetPositions`` aborts the process on a NaN (a measured state that went
+    stale over LCM reads as NaN), so a system that reads a state port sets it only so."""
+    if not math.isfinite(float(np.sum(q))):
+        return False
+    plant.SetPositions(plant_context, q)
+    return True
 
 
 def checked_positions(q, n: int) -> np.ndarray:

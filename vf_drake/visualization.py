@@ -14,7 +14,7 @@ from pydrake.systems.framework import LeafSystem
 
 from vf_drake.errors import VfDrakeError
 from vf_drake.geometry import perpendicular_basis, unit
-from vf_drake.kinematics import TaskFrameEvaluator
+from vf_drake.kinematics import SetFinitePositions, TaskFrameEvaluator
 
 ROOT = "/fixtures"
 
@@ -128,7 +128,9 @@ class FixtureVisualizer(LeafSystem):
     def _Draw(self, context):
         self._meshcat.Delete(ROOT)
         q = self._state.Eval(context)[: self._n]
-        self._plant.SetPositions(self._plant_context, q)
+        if not SetFinitePositions(self._plant, self._plant_context, q):
+            q = np.zeros(self._n)  # a state not finite yet: draw at the model's zero
+            self._plant.SetPositions(self._plant_context, q)
         p = self._traced.Calc(self._plant_context).p_WF
         # Look at the tool from the front right, close enough to see millimetres.
         self._meshcat.SetCameraPose(p + np.array([0.45, -0.55, 0.25]), p)
@@ -159,7 +161,8 @@ class FixtureVisualizer(LeafSystem):
                 self._ShowPhaseName(phase)
             self._shown_phase = phase
         q = self._state.Eval(context)[: self._n]
-        self._plant.SetPositions(self._plant_context, q)
+        if not SetFinitePositions(self._plant, self._plant_context, q):
+            return  # a state not finite (stale over LCM): the last picture stands
         p = self._traced.Calc(self._plant_context).p_WF
         if not self._trace or np.linalg.norm(p - self._trace[-1]) > 2e-5:
             self._trace.append(p.copy())

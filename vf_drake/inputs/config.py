@@ -40,6 +40,11 @@ class ForceSensorConfig:
         torque_bias: Constant torque offset of the sensor (N·m), shape (3,), sensor axes.
         tare: Zero the sensor at start, with the hand off the handle: the reading of no
             applied wrench (bias plus that sample's noise) is subtracted from every reading.
+            A real sensor's tare is the mean of its good readings over ``tare_time``, taken
+            again until they stay within ``tare_stillness`` of each other (the input is
+            invalid until then): one spike, or a hand moving on the handle, is not tared.
+        tare_time: How long a real sensor's readings are averaged for the tare (s).
+        tare_stillness: How far (N; N·m × 0.01 m for torques) those readings may spread.
         dead_band: Forces below this magnitude (N) command no motion; torques below
             dead_band × 0.01 m likewise.
         force_range: Largest force magnitude per axis the sensor reads (N); beyond it the
@@ -67,6 +72,8 @@ class ForceSensorConfig:
     force_bias: list[float] = field(default_factory=lambda: [0.02, -0.01, 0.03])
     torque_bias: list[float] = field(default_factory=lambda: [1e-4, 0.0, -1e-4])
     tare: bool = True
+    tare_time: float = 0.05
+    tare_stillness: float = 0.5
     dead_band: float = 0.0
     force_range: float = 36.0
     torque_range: float = 0.5
@@ -173,6 +180,8 @@ class InputConfig:
             "force_range",
             "torque_range",
             "timeout",
+            "tare_time",
+            "tare_stillness",
         ):
             positive(fail, f"input.force.{name}", getattr(f, name))
         if isinstance(f.filter_order, bool) or f.filter_order not in (1, 2, 3, 4):

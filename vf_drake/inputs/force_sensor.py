@@ -37,7 +37,7 @@ from vf_drake.errors import ScenarioError
 from vf_drake.geometry import cross3, norm3, twist
 from vf_drake.inputs.config import ForceSensorConfig
 from vf_drake.inputs.frames import FramePlacement
-from vf_drake.kinematics import TaskFrame
+from vf_drake.kinematics import SetFinitePositions, TaskFrame
 
 
 def TremorFilter(cutoff_hz: float, order: int, period: float, channels: int = 6) -> LinearSystem:
@@ -110,8 +110,10 @@ class ForceSensorReading(LeafSystem):
             sensor's range, else 0; size 1.
 
     The tare is the reading with the hand off the handle: a simulated sensor's at t = 0 (bias
-    plus that sample's noise), latched by an initialization event; a real sensor's first
-    good reading, latched by the update every ``period`` (the output is invalid until then).
+    plus that sample's noise), latched by an initialization event; a real sensor's mean over
+    ``config.tare_time`` of good readings that stay within ``config.tare_stillness`` of each
+    other, gathered by the update every ``period`` and begun again whenever they spread
+    farther (the output is invalid until then).
 
     Args:
         plant: The controller's plant (its gravity weighs the payload).
@@ -150,8 +152,11 @@ class ForceSensorReading(LeafSystem):
         self._state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
         if not self._real:  # after robot_state: the simulated sensor's ports keep their order
             self._noise = self.DeclareVectorInputPort("noise", 6)
-        # [tare (6); 1 once tared].
-        self._tare = self.DeclareDiscreteState(7)
+        # [tare (6); 1 once tared; the readings gathered for it: sum (6), min (6), max (6), count].
+        self._tare = self.DeclareDiscreteState(26)
+        self._tare_samples = max(1, round(config.tare_time / period))
+        stillness = config.tare_stillness
+        self._tare_spread = np.r_[[0.01 * stillness] * 3, [stillness] * 3]
         # Each output reads one sample: the reading and the sensor's pose are computed once.
         self._measurement = self.DeclareCacheEntry(
             "measurement",
@@ -184,7 +189,18 @@ class ForceSensorReading(LeafSystem):
             compensated, _, good = self._compensated(context)
             if not good:
                 return  # no good reading yet: try again next period
-            tare[:6] = compensated
+            total, low, high = tare[7:13], tare[13:19], tare[19:25]
+            if tare[25] == 0.0 or np.any(
+                np.maximum(high, compensated) - np.minimum(low, compensated) > self._tare_spread
+            ):  # the first reading, or they spread: begin again from this one
+                total[:], low[:], high[:], tare[25] = 0.0, compensated, compensated, 0.0
+            total += compensated
+            np.minimum(low, compensated, out=low)
+            np.maximum(high, compensated, out=high)
+            tare[25] += 1.0
+            if tare[25] < self._tare_samples:
+                return
+            tare[:6] = total / tare[25]
         else:  # the simulated hand is off the handle at t = 0: the reading's offset alone
             tare[:6] = self._bias + self._sigma * self._noise.Eval(context)
         tare[6] = 1.0
@@ -192,7 +208,11 @@ class ForceSensorReading(LeafSystem):
     def _compensated(self, context):
         """(the reading less the payload's weight in sensor axes, R_WS, whether the raw reading
         is good: fresh, finite and within range) at the context's state."""
-        self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
+        # A non-finite robot state (stale over LCM) makes the reading bad: the weight and the
+        # axes would be the last good state's.
+        state_ok = SetFinitePositions(
+            self._plant, self._plant_context, self._state.Eval(context)[: self._n]
+        )
         R_WS = self._sensor.X_WF(self._plant_context).rotation().matrix()
         weight = None if self._weight_W is None else self._payload_S(R_WS)
         if self._real:
@@ -205,7 +225,9 @@ class ForceSensorReading(LeafSystem):
                 raw += weight  # the simulated handle weighs on the sensor too
             raw += self._bias + self._sigma * self._noise.Eval(context)
             fresh = True
-        good = bool(fresh and np.all(np.isfinite(raw)) and np.all(np.abs(raw) <= self._range))
+        good = bool(
+            state_ok and fresh and np.all(np.isfinite(raw)) and np.all(np.abs(raw) <= self._range)
+        )
         if weight is not None:
             raw -= weight
         return raw, R_WS, good

@@ -10,7 +10,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import cross3, norm3
 from vf_drake.inputs.frames import FramePlacement
-from vf_drake.kinematics import TaskFrameEvaluator
+from vf_drake.kinematics import SetFinitePositions, TaskFrameEvaluator
 
 #: Sinusoids summed per axis for the tremor and the drift (band-limited noise, stateless).
 _COMPONENTS = 16
@@ -139,7 +139,8 @@ class SimulatedSurgeon(LeafSystem):
     def _Sample(self, context, discrete_state):
         t = context.get_time()
         q = self._state_port.Eval(context)[: self._n]
-        self._plant.SetPositions(self._plant_context, q)
+        if not SetFinitePositions(self._plant, self._plant_context, q):
+            return  # a state not finite (a user's measured one): the last sample stands
         kinematics = {name: ev.CalcPose(self._plant_context) for name, ev in self._frames.items()}
         intent = np.asarray(self._task.intent(t, kinematics, self._phase(context)), dtype=float)
         c = self.config
@@ -216,7 +217,11 @@ class HandOnHandle(LeafSystem):
 
     def _CalcWrench(self, context, output: BasicVector):
         V = self._twist.Eval(context)
-        self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._n])
+        if not SetFinitePositions(
+            self._plant, self._plant_context, self._state.Eval(context)[: self._n]
+        ):
+            output.SetFromVector(np.zeros(6))  # a state not finite: the hand lets go
+            return
         p_WC = self._command.X_WF(self._plant_context).translation()
         p_WS = self._sensor.X_WF(self._plant_context).translation()
         omega = V[:3]
