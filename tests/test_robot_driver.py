@@ -96,11 +96,28 @@ def test_the_servo_holds_its_start_then_follows_commands_by_name_at_their_rate()
 def test_the_servo_ignores_a_bad_or_old_command(names, q, t):
     rig = ServoRig()
     rig.command(NAMES, [1.0, 2.0, 3.0], 0.010)
-    rig.simulator.AdvanceTo(0.0105)
+    rig.simulator.AdvanceTo(0.0005)  # taken at t = 0
     rig.command(names, q, t)
-    rig.simulator.AdvanceTo(0.0115)
+    rig.simulator.AdvanceTo(0.0015)  # read at 1 ms, commands still coming
     np.testing.assert_array_equal(rig.set_point()[:3], [1.0, 2.0, 3.0])
     assert rig.commands() == 1
+
+
+def test_a_controller_run_again_is_a_new_session_once_commands_have_stopped():
+    """The second `simulate --plant lcm` against one driver counts its time from 0 again:
+    its commands were all older than the first run's last, so the robot never moved."""
+    rig = ServoRig()
+    rig.command(NAMES, [1.0, 2.0, 3.0], 2.5)  # the first run's last command, taken at t = 0
+    rig.simulator.AdvanceTo(0.0005)
+    rig.command(NAMES, [1.1, 2.0, 3.0], 0.001)  # the next run's first: older
+    rig.simulator.AdvanceTo(0.0015)  # read at 1 ms, as if the first run still sent
+    np.testing.assert_array_equal(rig.set_point()[:3], [1.0, 2.0, 3.0])
+    rig.simulator.AdvanceTo(0.0035)  # no command taken for over two periods: a new session
+    np.testing.assert_array_equal(rig.set_point(), [1.1, 2.0, 3.0, 0.0, 0.0, 0.0])
+    assert rig.commands() == 2
+    rig.command(NAMES, [1.102, 2.0, 3.0], 0.003)  # and it goes on at its own rate
+    rig.simulator.AdvanceTo(0.0045)
+    np.testing.assert_allclose(rig.set_point(), [1.102, 2.0, 3.0, 1.0, 0.0, 0.0], atol=1e-9)
 
 
 def test_the_encoder_publishes_names_positions_and_time():

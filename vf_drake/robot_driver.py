@@ -11,7 +11,8 @@ on hardware.
 
 As a position-controlled robot's driver does, it holds where it starts (the scenario's initial
 joints) until the first command, keeps the last command when commands stop, and ignores a
-command that is malformed, not finite, or not newer than the last one.
+command that is malformed, not finite, or not newer than the last one (after commands have
+stopped for a moment, one of another time starts a new session: a controller run again).
 """
 
 import copy
@@ -97,13 +98,21 @@ class LcmCommandServo(LeafSystem):
         book = discrete_state.get_mutable_value(self._book)
         q = MessagePositions(message, self.joint_names)
         now = context.get_time()
-        if q is not None and np.all(np.isfinite(q)) and message.utime > book[_LATEST_UTIME]:
-            if book[_LATEST_UTIME] >= 0.0:
+        stopped = now - book[_ARRIVAL] > self._stopped_after
+        good = q is not None and np.all(np.isfinite(q))
+        newer = message.utime > book[_LATEST_UTIME]
+        # Once commands have stopped, another utime starts a new session (a controller run
+        # again counts its time from 0; the last message of the one before stays read).
+        restart = stopped and message.utime != book[_LATEST_UTIME]
+        if good and (newer or restart):
+            if book[_LATEST_UTIME] >= 0.0 and newer and not stopped:
                 elapsed = (message.utime - book[_LATEST_UTIME]) * 1e-6
                 set_point[n:] = (q - set_point[:n]) / elapsed
+            else:
+                set_point[n:] = 0.0
             set_point[:n] = q
             book[:] = (message.utime, now, book[_COUNT] + 1.0)
-        elif now - book[_ARRIVAL] > self._stopped_after:
+        elif stopped:
             set_point[n:] = 0.0  # commands stopped: hold the last one
 
     def _CalcCommands(self, context, output):
