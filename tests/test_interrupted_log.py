@@ -143,8 +143,10 @@ def test_the_cli_writes_the_log_and_exits_130_on_ctrl_c(tmp_path, monkeypatch, c
     _assert_log_up_to(trial, 80, "KeyboardInterrupt")
 
 
-def test_a_real_sigint_leaves_a_readable_log(tmp_path):
-    """vf-drake paced at real time (--meshcat) gets SIGINT a second into the simulation."""
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_real_sigint_or_sigterm_leaves_a_readable_log(tmp_path, signum):
+    """vf-drake paced at real time (--meshcat) gets SIGINT (Ctrl-C) or SIGTERM (kill,
+    timeout: it had exited at once, without the log) a second into the simulation."""
     log = tmp_path / "run.npz"
     process = subprocess.Popen(
         [
@@ -173,7 +175,7 @@ def test_a_real_sigint_leaves_a_readable_log(tmp_path):
             lines.append(process.stderr.readline())
         assert lines[-1].startswith("Meshcat: http://localhost:"), lines
         time.sleep(1.5)
-        process.send_signal(signal.SIGINT)
+        process.send_signal(signum)
         rest = process.communicate(timeout=60)[1]
     finally:
         process.kill()

@@ -25,6 +25,11 @@ def main(argv=None) -> int:
     if not hasattr(args, "run"):
         parser.print_help()
         return 2
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt  # SIGTERM (kill, timeout) stops a command as Ctrl-C does
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
         return args.run(args)
     except VfDrakeError as e:
@@ -33,6 +38,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("vf-drake: interrupted", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _parser():
@@ -235,15 +242,7 @@ def _robot_driver(args) -> int:
     _SetLcmUrl(scenario, args.lcm_url)
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration must be > 0 s; got {args.duration:g}")
-
-    def stop(signum, frame):
-        raise KeyboardInterrupt  # SIGTERM stops the driver as Ctrl-C does: it reports
-
-    previous = signal.signal(signal.SIGTERM, stop)
-    try:
-        RunRobotDriver(scenario, plant_mode=args.plant, duration=args.duration)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    RunRobotDriver(scenario, plant_mode=args.plant, duration=args.duration)
     return 0
 
 
