@@ -12,7 +12,7 @@ from drake import lcmt_robot_state
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, DiscreteTimeDelay, LogVectorOutput
 
 from vf_drake import MoveAlongLine, TaskFrame, VirtualFixtureController
 from vf_drake.cli import _parser, main
@@ -183,14 +183,13 @@ def test_stepping_from_the_late_measured_state_moves_the_tool_at_a_fraction_of_t
     assert 0.0 < moved[0] < 0.5 * LINE_SPEED * 0.4
 
 
-def test_stepping_from_the_command_restarts_from_a_robot_that_does_not_follow():
-    """A robot stuck at q0: the command may run ahead of it by resync_steps rate-limited steps
-    (and one more step), never further."""
+def _StepFromCommandRig():
+    """(a DiagramBuilder, a controller stepping from the command with resync_steps 3 that
+    keeps the tip on a line along x, q0), for a robot of the test's own."""
     model = MakeControlModel(line_scenario())
     plant, q0 = model.plant, model.q0
     tip = TaskFrame("tool_tip", "tool_tip")
-    kinematics = Kinematics(plant)
-    p0 = kinematics(tip, q0).p_WF
+    p0 = Kinematics(plant)(tip, q0).p_WF
     builder = DiagramBuilder()
     controller = builder.AddSystem(
         VirtualFixtureController(
@@ -201,6 +200,13 @@ def test_stepping_from_the_command_restarts_from_a_robot_that_does_not_follow():
             resync_steps=3.0,
         )
     )
+    return builder, controller, q0
+
+
+def test_stepping_from_the_command_runs_ahead_of_a_robot_that_does_not_follow():
+    """A robot stuck at q0: the command may run ahead of it by resync_steps rate-limited steps
+    (and one more step), never further."""
+    builder, controller, q0 = _StepFromCommandRig()
     stuck = builder.AddSystem(ConstantVectorSource(np.r_[q0, np.zeros(7)]))
     user = builder.AddSystem(ConstantVectorSource([0, 0, 0, 0.01, 0, 0]))
     builder.Connect(stuck.get_output_port(), controller.get_robot_state_input_port())
@@ -213,7 +219,37 @@ def test_stepping_from_the_command_restarts_from_a_robot_that_does_not_follow():
     step = controller.problem.joint_limits.rate * H
     ahead = np.abs(q_cmd - q0) / step  # rate-limited steps ahead of the robot, per joint
     assert np.all(ahead <= 4.0 + 1e-9)
-    assert np.max(ahead) > 2.0  # it does push ahead, then restarts
+    assert np.max(ahead) > 2.0  # it does push ahead
+
+
+def test_stepping_from_the_command_ahead_of_a_lagging_robot_never_reverses():
+    """A robot that reaches each command 20 ms late: the command runs ahead of its reading
+    by resync_steps, and then moves at the robot's pace. Snapped back to the reading, it had
+    been sent reversals of several rate-limited steps in one tick (found by review)."""
+    builder, controller, q0 = _StepFromCommandRig()
+    n = len(q0)
+    late = builder.AddSystem(DiscreteTimeDelay(H, 20, 2 * n))
+    user = builder.AddSystem(ConstantVectorSource([0, 0, 0, 0.01, 0, 0]))
+    builder.Connect(controller.GetOutputPort("joint_state_command"), late.get_input_port())
+    builder.Connect(late.get_output_port(), controller.get_robot_state_input_port())
+    builder.Connect(user.get_output_port(), controller.get_user_input_port())
+    log = LogVectorOutput(controller.GetOutputPort("joint_position_command"), builder, H)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = late.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    context.SetDiscreteState(np.tile(np.r_[q0, np.zeros(n)], 21))  # the robot at rest at q0
+    controller.SetInitialCommand(
+        controller.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q0
+    )
+    simulator.AdvanceTo(0.3)
+    q_cmd = log.FindLog(simulator.get_context()).data().T
+    step = controller.problem.joint_limits.rate * H
+    moves = np.diff(q_cmd, axis=0) / step  # each tick's change of the command, in steps
+    assert np.all(np.abs(moves) <= 1.0 + 1e-6)
+    travel = q_cmd[-1] - q_cmd[0]
+    assert np.max(np.abs(travel) / step) > 10.0  # it does move along the line
+    backward = moves * np.sign(travel)  # against the joint's own travel
+    assert backward.min() > -0.05
 
 
 def test_bad_step_settings_are_refused():

@@ -104,9 +104,11 @@ class VirtualFixtureController(LeafSystem):
     command it answers (transport, the driver's cycle, the servo's lag); stepping from that
     stale q, the tool moves at about 1/L of the speed asked. With ``"command"`` each step starts
     where the last command sent the robot and is solved there, so the fixtures hold along the
-    commanded motion and the robot follows it at full speed; whenever a joint's reading is more
-    than ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind), the
-    step starts from the measured q again. A non-finite or jumping reading holds either way.
+    commanded motion and the robot follows it at full speed; a joint whose reading is more than
+    ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind) starts that
+    far from the reading instead, so the command runs at most that far ahead of the robot and
+    is never snapped back to it (snapped back, a robot 20 ms behind had been sent reversals of
+    4.7 steps in one tick). A non-finite or jumping reading holds either way.
     ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode.
 
     A tick more than ``safety.late_tick_factor`` periods after the previous one holds
@@ -126,8 +128,8 @@ class VirtualFixtureController(LeafSystem):
             set-point for t + δ (δ = its sample period, e.g. the dynamic plant's time step; h
             for a robot that samples once per period). 0 gives the set-point for t itself.
         step_from: ``"measured"`` (the default) or ``"command"`` (see above).
-        resync_steps: With ``step_from="command"``, the largest |reading − command| per joint,
-            in steps of its rate limit × h, before the step restarts from the reading; > 0.
+        resync_steps: With ``step_from="command"``, how far a step may start from the reading
+            per joint, in steps of its rate limit × h; > 0.
         wall_clock: Judge lateness by the wall clock as well (see above): for a real robot,
             with the simulation paced at real time. The attribute of the same name may be set
             False to step such a diagram by hand, slower or faster than real time.
@@ -270,9 +272,12 @@ class VirtualFixtureController(LeafSystem):
         jump = self._Jump(q, now, reading, command[:n] + command[n:])
         start_q = q
         if self.step_from == "command" and jump is None:
-            sent = command[:n] + command[n:]  # where the last command sent the robot
-            if np.all(np.abs(q - sent) <= self._resync):  # False for a non-finite reading
-                start_q = sent
+            # Where the last command sent the robot, but at most resync_steps rate-limited steps
+            # from the reading: ahead of a robot that lags or is blocked by no more than that,
+            # and never snapped back to it (a reversal of several steps in one tick). NaN stays
+            # NaN: the problem holds.
+            sent = command[:n] + command[n:]
+            start_q = np.minimum(np.maximum(sent, q - self._resync), q + self._resync)
         result = self.problem.Solve(
             start_q,
             user,

@@ -141,12 +141,12 @@ class PlantConfig:
         first_state_timeout: How long to wait for the robot's first state (s of wall time,
             lcm mode).
         step_from: Where each tick's step starts: ``"measured"`` (the measured q) or
-            ``"command"`` (where the last command sent the robot, while the reading is within
-            ``resync_steps`` of it: for a robot whose state arrives ticks late); empty for
+            ``"command"`` (where the last command sent the robot, at most ``resync_steps``
+            from the reading: for a robot whose state arrives ticks late); empty for
             ``"command"`` in lcm mode and ``"measured"`` otherwise. See
             :class:`~vf_drake.controller.VirtualFixtureController`.
         resync_steps: With ``step_from: command``, how far (in rate-limited steps of each
-            joint) the reading may trail the command before the step restarts from it.
+            joint) a step may start from the reading: the most the command runs ahead.
         pacing: How the run keeps real time (lcm mode): ``"spin"`` busy-waits for each tick
             (:class:`~vf_drake.pacing.SpinPacer`: fewer late ticks, one core kept busy) and
             ``"sleep"`` sleeps between them (Drake's ``set_target_realtime_rate``).
