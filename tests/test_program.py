@@ -10,7 +10,6 @@ from vf_drake import (
     FixtureProgram,
     FollowInput,
     JointLimits,
-    MaintainDirection,
     MoveAlongLine,
     SafetyLimits,
     SolverError,
@@ -280,35 +279,6 @@ def test_a_fixture_whose_rows_are_misshapen_is_named(tip, field, value, shape):
         f"fixture 'tube': compute_rows returned {field} of shape {shape} "
         "(bound_dimension 2, 2 joints)"
     )
-
-
-def test_the_solvers_step_is_polished_to_the_fast_paths_optimum(arm, tip, tip_kinematics):
-    """The mixed arm is redundant under a pivot and a direction: the joint regularisation alone
-    weighs its self-motion, where Clarabel's step had been up to 4e-4 rad from the optimum the
-    fast path finds. Its active set gives the exact optimum, whoever answers."""
-    rng = np.random.default_rng(3)
-    direction = tip_kinematics.axis_W
-
-    def problem(first):
-        fixtures = [
-            StayOnPoint("pivot", tip, tip_kinematics.p_WF, tolerance=1e-4),
-            MaintainDirection("axis", tip, direction, tolerance=math.radians(1.0)),
-        ]
-        return VirtualFixtureProblem(arm, fixtures, unconstrained_first=first)
-
-    fast, solver = problem(True), problem(False)
-    compared = 0
-    for _ in range(40):
-        q = Q0 + 1e-4 * rng.standard_normal(7)
-        V = np.r_[rng.uniform(-1, 1, 3) * 0.2, rng.uniform(-1, 1, 3) * 0.01]
-        for program in fast.programs:
-            program._skip_unconstrained = 0  # the fast path tries every tick
-        a, b = fast.Solve(q, V, H).report, solver.Solve(q, V, H).report
-        assert b.solver_called
-        if a.status == b.status == Status.OK and not a.solver_called:
-            np.testing.assert_allclose(b.dq, a.dq, atol=1e-9)
-            compared += 1
-    assert compared >= 30
 
 
 class _ObjectiveOnly(Fixture):

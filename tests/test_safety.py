@@ -8,7 +8,6 @@ from pydrake.solvers import SolutionResult
 
 from vf_drake import (
     FixtureError,
-    FixtureProgram,
     FollowInput,
     JointLimits,
     ModelError,
@@ -147,11 +146,7 @@ def test_relax_is_explicit_and_widens_tolerances(arm, tip, tip_kinematics):
     assert 1e-4 < error <= 1e-3 + 1e-7  # relax_scale 10 × ε, never more
 
 
-def test_loose_solver_tolerances_are_caught_as_bound_violations(
-    arm, tip, tip_kinematics, monkeypatch
-):
-    # The solver's own step, unpolished (the polish would mend it from its active set).
-    monkeypatch.setattr(FixtureProgram, "_Polish", lambda *args: None)
+def test_loose_solver_tolerances_are_caught_as_bound_violations(arm, tip, tip_kinematics):
     line = line_along_x(tip, tip_kinematics, representation="polyhedral", tolerance=1e-5)
     problem = VirtualFixtureProblem(
         arm,

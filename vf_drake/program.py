@@ -27,7 +27,6 @@ solver decides, and the try is skipped for 1, 2, 4, … up to
 answer does not pay for it each time.
 """
 
-import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -413,31 +412,7 @@ class FixtureProgram:
                 solve_us=solve_us,
             )
         dq = self._result.get_x_val() * unit
-        polished = self._Polish(Q, minus_b, dq, start, terms)
-        if polished is not None:
-            return dataclasses.replace(polished, solver_called=True, solve_time_us=solve_us)
         return self._check(dq, solve_us, terms)
-
-    def _Polish(self, Q, minus_b, dq, start, terms) -> TickReport | None:
-        """The exact optimum from the solver's active set, or None (the solver's step stands).
-
-        The solver's step is optimal in the objective to its tolerance, but along directions
-        only the joint regularisation weighs (a redundant arm's self-motion) that leaves it up
-        to 4e-4 rad from the optimum, so its ticks and the fast path's disagree there. The
-        bounds the step lies on (within ``bound_tolerance``) are taken as the active set
-        (:meth:`_active_set_step`, its KKT check included).
-        """
-        if not self._min_regularization > MIN_CONDITIONING * float(Q.diagonal().max()):
-            return None
-        factor, x, info = dposv(Q, minus_b)
-        if info != 0:
-            return None
-        inv_unit = 1.0 / terms.unit
-        margin = -self.safety.bound_tolerance  # a negative slack: the rows on their bounds
-        on = self._violated_rows(dq, terms.C, terms.d, terms.radii, inv_unit, slack=margin)
-        if on[0] or on[1]:
-            return self._active_set_step(factor, x, start, terms, on)
-        return self._accept(x * terms.unit, start, terms)[0]  # none active: the minimiser
 
     def _active_set_step(self, factor, x0, start, terms, violated) -> TickReport | None:
         """The optimum when the bounds x₀ violates are the active ones (module docstring).
