@@ -100,6 +100,11 @@ ACTIVE_SET_SLACK = 1e-3
 #: The arrays of a :class:`~vf_drake.fixtures.base.FixtureRows`, whose shapes are checked.
 _ROW_FIELDS = ("objective_matrix", "objective_target", "bound_matrix", "bound_offset")
 
+#: How far, relative to its terms |a|·|x| + |g|, a row the active-set step holds at equality
+#: may miss it: rounding, not a step stopped short by an ill-conditioned Q. On the bench's
+#: polyhedral ball the solver then runs on 4.6 % of ticks (3.5 % without the check, 35 % at 1e-7).
+ON_BOUND_RELATIVE = 1e-5
+
 #: Fraction of ``bound_tolerance`` accepted while an approach bound equals the current error.
 RATCHET_FRACTION = 0.01
 
@@ -452,9 +457,11 @@ class FixtureProgram:
             if step is None:
                 return None
             x, nu = step
-            # The rows held must be on their bounds: an ill-conditioned Q can stop the step
-            # short of them (inside, so feasible, but not the optimum the signs certify).
-            if float(np.abs(A @ x - held).max()) > on_bound:
+            # The rows held must be on their bounds, to rounding relative to their terms: an
+            # ill-conditioned Q can stop the step short of them (inside, so feasible, but not
+            # the optimum the signs certify).
+            scale = np.abs(A) @ np.abs(x) + np.abs(held)
+            if np.any(np.abs(A @ x - held) > on_bound + ON_BOUND_RELATIVE * scale):
                 return None
             # An upper row's multiplier is −ν, a lower row's +ν; both must be ≥ 0.
             wrong = [k for k, (_, _, side), v in zip(keys, values, nu.tolist()) if side * v > 0]
@@ -479,15 +486,18 @@ class FixtureProgram:
         or fails the residual check. Within the slack of a joint limit the step is clipped onto
         it (it must not creep past), and the rows are checked again at the step returned.
         """
-        slack = ACTIVE_SET_SLACK * self.safety.bound_tolerance
+        tolerance = self.safety.bound_tolerance
+        slack = ACTIVE_SET_SLACK * tolerance
         C, d, radii, inv_unit = terms.C, terms.d, terms.radii, 1.0 / terms.unit
         left = self._violated_rows(dq, C, d, radii, inv_unit, slack=slack)
         if left[0] or left[1]:
             return None, left
         lo, hi = self._lo, self._hi
         if float(np.maximum(lo - dq, dq - hi).max()) > 0.0:
+            # The clip moves the rows by rounding: at the step returned they must hold as a
+            # solver's step must, within bound_tolerance.
             dq = np.clip(dq, lo, hi)
-            left = self._violated_rows(dq, C, d, radii, inv_unit, slack=slack, box=False)
+            left = self._violated_rows(dq, C, d, radii, inv_unit, slack=tolerance, box=False)
             if left[0] or left[1]:
                 return None, left
         elapsed_us = (time.perf_counter() - start) * 1e6
