@@ -282,7 +282,7 @@ class FixtureProgram:
                 "bound_offset": (k,),
             }
             for name, shape in shapes.items():
-                if len(expected[name]) != len(shape) or shape != expected[name]:
+                if shape != expected[name]:
                     raise FixtureError(
                         f"fixture '{slot.fixture.name}': compute_rows returned {name} of shape "
                         f"{shape}; expected {expected[name]} (bound_dimension {k}, {n} joints)"
