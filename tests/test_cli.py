@@ -129,6 +129,41 @@ def test_unwritable_outputs_are_refused_before_the_run(tmp_path, capsys):
     assert figure.stat().st_size > 0
 
 
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        # Only the robot's connection takes it: it would be silently unused.
+        (
+            ["simulate", "virtual_rcm", "--lcm-url", "udpm://239.255.76.67:7667"],
+            "argument --lcm-url: the robot's LCM URL, for a run with --plant lcm; this run's "
+            "plant is 'dynamic'",
+        ),
+        # memq:// reaches its own process only: the robot would never be heard from.
+        (
+            ["simulate", "virtual_rcm", "--plant", "lcm", "--lcm-url", "memq://"],
+            "--lcm-url: 'memq://' is LCM's in-process queue, which no other process reaches",
+        ),
+        (
+            ["simulate", "virtual_rcm", "--plant", "lcm", "--set", "plant.lcm_url=memq://"],
+            "field 'plant.lcm_url': 'memq://' is LCM's in-process queue",
+        ),
+        (
+            ["robot-driver", "virtual_rcm", "--lcm-url", "memq://"],
+            "--lcm-url: 'memq://' is LCM's in-process queue",
+        ),
+        # LCM warns of an option it does not read on stderr, and opens the bus without it.
+        (
+            ["robot-driver", "virtual_rcm", "--lcm-url", "udpm://239.255.76.67:7667?tll=0"],
+            "--lcm-url: its option 'tll' must be 'ttl' or 'recv_buf_size'",
+        ),
+    ],
+)
+def test_an_lcm_url_that_cannot_reach_the_robot_is_refused(capsys, argv, message):
+    assert main([*argv, "--duration", "0.01"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and message in err, err
+
+
 def test_missing_scenario_is_a_clear_error(capsys):
     assert main(["simulate", "no_such_scenario"]) == 2
     err = capsys.readouterr().err

@@ -46,7 +46,14 @@ def test_ports_are_declared_and_documented(arm, line):
     c = _controller(arm, line)
     inputs = [c.get_input_port(i).get_name() for i in range(c.num_input_ports())]
     outputs = [c.get_output_port(i).get_name() for i in range(c.num_output_ports())]
-    assert inputs == ["robot_state", "user_input", "user_input_valid", "relax", "phase"]
+    assert inputs == [
+        "robot_state",
+        "user_input",
+        "user_input_valid",
+        "relax",
+        "phase",
+        "robot_state_fault",
+    ]
     assert set(outputs) == {
         "joint_state_command",
         "joint_position_command",
@@ -133,14 +140,14 @@ def test_invalid_input_latches_a_hold_at_the_measured_position(arm, line):
     assert 0 < np.max(np.abs(q_cmd - pushed) / (rate * H)) <= 1.0 + 1e-9
 
 
-def test_the_first_report_of_each_hold_is_kept_with_its_time(arm, line):
+def test_the_first_and_last_report_of_each_hold_are_kept_with_their_times(arm, line):
     c = _controller(arm, line)
     context = _fixed(c, Q0, PUSH, valid=1.0)
     simulator = Simulator(c, context)
     simulator.AdvanceTo(2.5 * H)  # ticks at 0, h, 2h: moving
     assert c.first_reports(context) == []
     c.GetInputPort("user_input_valid").FixValue(context, [0.0])
-    simulator.AdvanceTo(4.5 * H)  # held at 3h and 4h: only the first is kept
+    simulator.AdvanceTo(4.5 * H)  # held at 3h and 4h: the first and the last are kept
     c.GetInputPort("user_input_valid").FixValue(context, [1.0])
     c.GetInputPort("user_input").FixValue(context, [math.nan] * 6)
     simulator.AdvanceTo(5.5 * H)
@@ -150,12 +157,22 @@ def test_the_first_report_of_each_hold_is_kept_with_its_time(arm, line):
             "t": pytest.approx(3 * H),
             "fixtures": [],
             "message": "the user input is invalid or stale",
+            "last": {
+                "t": pytest.approx(4 * H),
+                "fixtures": [],
+                "message": "the user input is invalid or stale",
+            },
         },
         {
             "reason": "non_finite",
             "t": pytest.approx(5 * H),
             "fixtures": [],
             "message": "the user input is not finite",
+            "last": {
+                "t": pytest.approx(5 * H),
+                "fixtures": [],
+                "message": "the user input is not finite",
+            },
         },
     ]
     assert c.first_reports(c.CreateDefaultContext()) == []  # each run (context) its own

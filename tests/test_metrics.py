@@ -70,14 +70,20 @@ def test_the_summary_names_what_left_and_what_recovered():
     assert approaching in printed
 
 
-def test_the_summary_says_why_it_held_from_the_first_trial_that_did():
+def test_the_summary_says_why_it_held_first_and_last():
     logs = [
         SimpleNamespace(meta={"seed": 3, "first_reports": []}),
         SimpleNamespace(
             meta={
                 "seed": 4,
                 "first_reports": [
-                    {"reason": "infeasible", "t": 0.25, "fixtures": ["far"], "message": "no step"}
+                    {
+                        "reason": "infeasible",
+                        "t": 0.25,
+                        "fixtures": ["far"],
+                        "message": "no step",
+                        "last": {"t": 0.5, "fixtures": ["far"], "message": "no step"},
+                    }
                 ],
             }
         ),
@@ -92,8 +98,16 @@ def test_the_summary_says_why_it_held_from_the_first_trial_that_did():
         SimpleNamespace(meta={"seed": 6}),  # a log written before first reports were kept
     ]
     first = _FirstReports(logs)
+    # The first from the first trial it came in; the last from the last (a log written before
+    # the last was kept gives its first).
     assert first == {
-        "infeasible": {"t": 0.25, "seed": 4, "fixtures": ["far"], "message": "no step"}
+        "infeasible": {
+            "t": 0.25,
+            "seed": 4,
+            "fixtures": ["far"],
+            "message": "no step",
+            "last": {"t": 0.01, "seed": 5, "fixtures": ["near"], "message": "later"},
+        }
     }
     metrics = {
         "scenario": "s",
@@ -108,6 +122,10 @@ def test_the_summary_says_why_it_held_from_the_first_trial_that_did():
     printed = FormatMetrics(metrics).splitlines()
     assert printed[2] == "holds: infeasible 9"
     assert printed[3] == "  first infeasible at 0.25 s (seed 4): no step"
+    assert printed[4] == "  last infeasible at 0.01 s (seed 5): later"
+    # The same message again is not repeated.
+    first["infeasible"]["last"]["message"] = "no step"
+    assert not FormatMetrics(metrics).splitlines()[4].startswith("  last")
 
 
 def test_within_the_solvers_slack_is_within_tolerance():

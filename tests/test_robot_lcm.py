@@ -1,5 +1,7 @@
 """The robot over LCM (memq://): state in by joint name, commands out only when safe."""
 
+import os
+
 import numpy as np
 import pytest
 from drake import lcmt_robot_state
@@ -86,6 +88,10 @@ class RobotRig:
     def status(self) -> Status:
         return Status(int(self.controller.GetOutputPort("status").Eval(self.context)[0]))
 
+    def message(self) -> str:
+        """The last tick's report's message."""
+        return self.controller.GetOutputPort("status_report").Eval(self.context).message
+
 
 @pytest.fixture
 def rig(arm, tip, tip_kinematics):
@@ -123,6 +129,11 @@ def test_a_stale_state_holds_and_sends_nothing_then_resumes_without_a_jump(rig):
     assert rig.status() == Status.OK
     rig.run(0.15, publish=False)
     assert rig.status() == Status.NON_FINITE
+    # The hold says why: the state is stale, for how long, and how often it had come.
+    assert rig.message() == (
+        "the measured joint positions are not finite: the robot state on 'VF_ROBOT_STATE' is "
+        "stale: no new message for 50 ms (the timeout is 3 ms; the last two came 1 ms apart)"
+    )
     assert rig.publisher.published <= sent + 3 and rig.publisher.withheld >= 40
     held = rig.q.copy()
     rig.run(0.2)
@@ -132,16 +143,29 @@ def test_a_stale_state_holds_and_sends_nothing_then_resumes_without_a_jump(rig):
 
 
 @pytest.mark.parametrize(
-    "spoil",
+    "spoil, why",
     [
-        lambda m: setattr(m, "joint_name", [*m.joint_name[:-1], "elbow"]),  # a joint missing
-        lambda m: setattr(m, "joint_name", [m.joint_name[0], *m.joint_name[:-1]]),  # twice
-        lambda m: setattr(m, "num_joints", m.num_joints - 1),  # counts disagree
-        lambda m: setattr(m, "joint_position", [np.nan, *m.joint_position[1:]]),
+        (
+            lambda m: setattr(m, "joint_name", [*m.joint_name[:-1], "elbow"]),
+            "'{6}' missing (it names '{0}', '{1}', ",  # a joint missing
+        ),
+        (
+            lambda m: setattr(m, "joint_name", [m.joint_name[0], *m.joint_name[:-1]]),
+            "malformed: '{0}' named twice",
+        ),
+        (
+            # lcmgen encodes num_joints of each array: the last joint does not arrive.
+            lambda m: setattr(m, "num_joints", m.num_joints - 1),
+            "'{6}' missing (it names '{0}', '{1}', '{2}', '{3}', '{4}', '{5}')",
+        ),
+        (
+            lambda m: setattr(m, "joint_position", [np.nan, *m.joint_position[1:]]),
+            "not finite: '{0}' nan",
+        ),
     ],
     ids=["missing_joint", "duplicate_name", "wrong_count", "nan"],
 )
-def test_a_bad_message_holds_and_sends_nothing(rig, spoil):
+def test_a_bad_message_holds_and_sends_nothing_and_says_why(rig, spoil, why):
     def message(t):
         m = MakeRobotStateMessage(rig.names, rig.q, t)
         spoil(m)
@@ -149,6 +173,8 @@ def test_a_bad_message_holds_and_sends_nothing(rig, spoil):
 
     rig.run(0.05, message=message)
     assert rig.status() == Status.NON_FINITE
+    said = "the measured joint positions are not finite: the robot state on 'VF_ROBOT_STATE': "
+    assert rig.message().startswith(said + why.format(*rig.names)), rig.message()
     # The first tick read the good first state; every later one a bad message.
     assert rig.publisher.published == len(rig.commands) == 1 and rig.publisher.withheld == 49
 
@@ -225,10 +251,17 @@ def test_a_command_far_from_the_measured_robot_or_from_no_measurement_is_not_sen
 def test_the_first_state_is_awaited_and_without_one_nothing_starts(rig, arm, tip, tip_kinematics):
     np.testing.assert_array_equal(rig.first, Q0.astype(np.float32))  # the message's float32
     bare = RobotRig(arm, tip, tip_kinematics, first_state=False)
-    with pytest.raises(
-        FixtureError, match=r"no good robot state on 'VF_ROBOT_STATE' within 0\.05"
-    ):
-        bare.robot.ReceiveFirstState(bare.simulator.get_mutable_context(), 0.05)
+    root = bare.simulator.get_mutable_context()
+    with pytest.raises(FixtureError) as error:
+        bare.robot.ReceiveFirstState(root, 0.05)
+    assert str(error.value) == (
+        "no good robot state on 'VF_ROBOT_STATE' at LCM memq:// within 0.05 s: none came (is "
+        "the robot's driver running, on this URL and channel?)"
+    )
+    # A robot that answers, wrongly: the error says what is wrong with what came.
+    bare.publish(0.0, MakeRobotStateMessage(bare.names[:-1], Q0[:-1], 0.0))
+    with pytest.raises(FixtureError, match=f"the last one: '{bare.names[-1]}' missing"):
+        bare.robot.ReceiveFirstState(root, 0.05)
     with pytest.raises(FixtureError, match="initial robot state is not finite"):
         bare.simulator.Initialize()
 
@@ -316,10 +349,11 @@ def test_a_run_starts_from_the_robot_and_holds_when_it_goes_quiet(monkeypatch):
 
 def test_without_a_robot_the_run_stops_with_one_line(capsys, tmp_path):
     path = tmp_path / "on_hardware.yaml"
-    path.write_text(LCM_SCENARIO)
+    url = f"udpm://239.255.76.67:{7700 + os.getpid() % 250}?ttl=0"  # memq:// is refused
+    path.write_text(line_on_lcm(duration=0.05, first_state_timeout=0.05, lcm_url=url))
     assert main(["simulate", str(path), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "no good robot state on 'VF_ROBOT_STATE' within 0.05 s" in err
+    assert "\n" not in err and f"no good robot state on 'VF_ROBOT_STATE' at LCM {url} " in err
 
 
 def test_the_cli_offers_every_plant_mode():

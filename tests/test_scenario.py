@@ -78,6 +78,10 @@ BAD_FILES = [
         "plant: {lcm_url: 'udpm://239.255.76.67:7667?ttl=-1'}\n",
         "field 'plant.lcm_url': its ttl must be an integer from 0 to 255",
     ),
+    (
+        "plant: {lcm_url: 'udpm://239.255.76.67:7667?tll=0'}\n",
+        "field 'plant.lcm_url': its option 'tll' must be 'ttl' or 'recv_buf_size'",
+    ),
     ("task: !Nope {}\n", "field 'task': unknown type tag '!Nope'; valid choices:"),
     ("seed: abc\n", "field 'seed': expected an integer; got 'abc'"),
     (

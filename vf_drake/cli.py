@@ -166,7 +166,12 @@ def _simulate(args) -> int:
     _CheckOutputs(args)  # once the scenario loads: a bad file makes no output folder
     if args.plant:
         scenario.plant.mode = args.plant
-    _SetLcmUrl(scenario, args.lcm_url)
+    if args.lcm_url is not None and scenario.plant.mode != "lcm":
+        raise ScenarioError(
+            f"argument --lcm-url: the robot's LCM URL, for a run with --plant lcm; this run's "
+            f"plant is {scenario.plant.mode!r}"
+        )
+    _SetLcmUrl(scenario, args.lcm_url, to_another_process=scenario.plant.mode == "lcm")
     if args.input:
         scenario.input.source = args.input
     meshcat = None
@@ -221,17 +226,25 @@ def _CheckOutputs(args) -> None:
             )
 
 
-def _SetLcmUrl(scenario, url) -> None:
-    """``--lcm-url``, checked as the scenario's own is."""
-    if url is None:
-        return
-    from vf_drake.lcm_bus import lcm_url
+def _SetLcmUrl(scenario, url, *, to_another_process: bool) -> None:
+    """``--lcm-url``, checked as the scenario's own is, into the scenario; either URL refused
+    if it is in-process and ``to_another_process`` (the robot's side and the controller's are
+    two commands)."""
+    from vf_drake.lcm_bus import in_process, lcm_url
 
     def fail(name, message):
         raise ScenarioError(f"{name}: {message}")
 
-    lcm_url(fail, "--lcm-url", url)
-    scenario.plant.lcm_url = url
+    if url is not None:
+        lcm_url(fail, "--lcm-url", url)
+        scenario.plant.lcm_url = url
+    if to_another_process and in_process(scenario.plant.lcm_url):
+        fail(
+            "--lcm-url" if url is not None else "field 'plant.lcm_url'",
+            f"{scenario.plant.lcm_url!r} is LCM's in-process queue, which no other process "
+            "reaches (the robot, or robot-driver's controller); use udpm://, say "
+            "udpm://239.255.76.67:7667",
+        )
 
 
 def _robot_driver(args) -> int:
@@ -239,7 +252,7 @@ def _robot_driver(args) -> int:
     from vf_drake.scenario import LoadScenario
 
     scenario = LoadScenario(ScenarioPath(args.scenario), settings=args.set)
-    _SetLcmUrl(scenario, args.lcm_url)
+    _SetLcmUrl(scenario, args.lcm_url, to_another_process=True)
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration must be > 0 s; got {args.duration:g}")
     RunRobotDriver(scenario, plant_mode=args.plant, duration=args.duration)

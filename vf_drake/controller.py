@@ -1,5 +1,6 @@
 """VirtualFixtureController: the virtual-fixture control law as a Drake LeafSystem."""
 
+import dataclasses
 import math
 import time
 
@@ -41,6 +42,7 @@ class VirtualFixtureController(LeafSystem):
         - user_input_valid (optional)
         - relax (optional)
         - phase (optional)
+        - robot_state_fault (optional)
         output_ports:
         - joint_position_command
         - joint_state_command
@@ -60,6 +62,10 @@ class VirtualFixtureController(LeafSystem):
             × ``safety.relax_scale``). Unconnected means never.
         phase: Size 1; the index of the active phase (from a
             :class:`~vf_drake.sequencer.Sequencer`). Unconnected means phase 0.
+        robot_state_fault: Abstract str; why ``robot_state`` is not finite, from its source
+            (e.g. :class:`~vf_drake.robot_lcm.LcmRobotStateReceiver`'s ``fault``: a joint
+            missing, the state stale and for how long). A hold on a non-finite reading
+            (``NON_FINITE``) reports it. Unconnected, the report names no cause.
 
     Output ports (all from state and time, updated once per period — no direct feedthrough):
         joint_position_command: q_cmd (rad, m), size n: the tick's target q + Δq, or the held
@@ -175,6 +181,9 @@ class VirtualFixtureController(LeafSystem):
         self._valid_port = self.DeclareVectorInputPort("user_input_valid", 1)
         self._relax_port = self.DeclareVectorInputPort("relax", 1)
         self._phase_port = self.DeclareVectorInputPort("phase", 1)
+        self._fault_port = self.DeclareAbstractInputPort(
+            "robot_state_fault", AbstractValue.Make("")
+        )
 
         # command: [q_start; Δq] — the step of this period starts at q_start.
         self._command_state = self.DeclareDiscreteState(2 * n)
@@ -289,6 +298,8 @@ class VirtualFixtureController(LeafSystem):
         report = result.report
         if jump is not None:
             report = jump
+        elif report.status is Status.NON_FINITE and not math.isfinite(float(q.sum())):
+            report = self._Unreadable(context, report)
         elif (late or overdue) and report.status != Status.NON_FINITE:
             # The step's linearisation and rate limits assume one period since the last tick.
             # (An unreadable state says more than lateness: it keeps its own reason.)
@@ -325,16 +336,23 @@ class VirtualFixtureController(LeafSystem):
             discrete.get_mutable_vector(self._goals_state).SetFromVector(result.goal_errors)
         state.get_mutable_abstract_state(self._report_state).set_value(report)
         if report.status is not Status.OK:
-            first = state.get_abstract_state(self._first_reports_state).get_value()
-            if report.status not in first:
-                first = first.With(report.status, now, report)
-                state.get_mutable_abstract_state(self._first_reports_state).set_value(first)
+            reports = state.get_abstract_state(self._first_reports_state).get_value()
+            reports = reports.With(report.status, now, report)
+            state.get_mutable_abstract_state(self._first_reports_state).set_value(reports)
         status[0] = float(report.status)
         status[1] = report.residual
         status[3] = report.solve_time_us
         status[4] = float(report.solver_called)
         status[5] = float(report.bound_active)
         status[2] = (time.perf_counter() - start) * 1e6
+
+    def _Unreadable(self, context, report: TickReport) -> TickReport:
+        """A NON_FINITE hold's report on an unreadable state, naming why if its source says."""
+        fault = self._fault_port.Eval(context) if self._fault_port.HasValue(context) else ""
+        if not fault:
+            return report
+        message = f"the measured joint positions are not finite: {fault}"
+        return dataclasses.replace(report, message=message)
 
     def _phase(self, context) -> int:
         """The active phase: 0 if the port is unconnected, −1 (a hold) if it is not finite."""

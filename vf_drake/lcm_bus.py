@@ -26,6 +26,12 @@ _log = logging.getLogger("vf_drake")
 #: The LCM providers a URL may name (``udpm://239.255.76.67:7667``, ``memq://``, ...).
 LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
 
+#: The options LCM's UDP multicast provider reads (it warns of any other on stderr, and opens).
+UDPM_OPTIONS = ("ttl", "recv_buf_size")
+
+#: The provider that reaches only its own process: no robot or master in another can use it.
+IN_PROCESS_PROVIDER = "memq"
+
 
 def lcm_url(fail, name: str, value: str) -> None:
     """An LCM URL with a known provider, or empty (Drake's default, UDP multicast).
@@ -63,12 +69,21 @@ def _UdpmProblem(url: str) -> str:
         port = None
     if not port:
         return "its port must be given, from 1 to 65535"
+    from vf_drake.errors import format_choices
+
     for option, values in urllib.parse.parse_qs(parts.query, keep_blank_values=True).items():
+        if option not in UDPM_OPTIONS:
+            return f"its option {option!r} must be {format_choices(UDPM_OPTIONS)}"
         if option == "ttl" and not (values[-1].isdigit() and int(values[-1]) <= 255):
             return "its ttl must be an integer from 0 to 255"
         if option == "recv_buf_size" and not values[-1].isdigit():
             return "its recv_buf_size must be a whole number of bytes"
     return ""
+
+
+def in_process(url: str) -> bool:
+    """Whether ``url`` is LCM's in-process queue (``memq://``), which no other process reaches."""
+    return url.partition("://")[0] == IN_PROCESS_PROVIDER
 
 
 def OpenLcm(url: str, field_name: str):
@@ -136,9 +151,9 @@ class MessageFreshness:
     """Whether the latest message on a system's input is fresh: its stamp changed lately.
 
     Declares on ``system`` one discrete state, [the last stamp seen, the diagram time it first
-    appeared (s)], and a periodic update that records it. A message is fresh when its stamp
-    differs from the recorded one (it arrived since the last record) or appeared at most
-    ``timeout`` ago.
+    appeared (s), the time the stamp before it did], and a periodic update that records it. A
+    message is fresh when its stamp differs from the recorded one (it arrived since the last
+    record) or appeared at most ``timeout`` ago.
 
     Args:
         system: The LeafSystem reading the messages (in its constructor).
@@ -159,7 +174,7 @@ class MessageFreshness:
         self._port = message_port
         self._stamp = stamp
         self.timeout = float(timeout)
-        self._seen = system.DeclareDiscreteState(np.array([math.nan, -math.inf]))
+        self._seen = system.DeclareDiscreteState(np.array([math.nan, -math.inf, -math.inf]))
         system.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Record)
 
     def fresh(self, context, message) -> bool:
@@ -167,13 +182,25 @@ class MessageFreshness:
         value = self._stamp(message)
         if value is None:
             return False
-        last, since = context.get_discrete_state(self._seen).value()
+        last, since, _ = context.get_discrete_state(self._seen).value()
         if value != last:
             return True
         return context.get_time() - since <= self.timeout
+
+    def Staleness(self, context) -> str:
+        """Why a message that is not fresh is stale, for a hold's report: e.g. "no new message
+        for 12 ms (the timeout is 3 ms; the last two came 10 ms apart)"."""
+        _, since, before = context.get_discrete_state(self._seen).value()
+        line = (
+            f"no new message for {(context.get_time() - since) * 1e3:.3g} ms (the timeout is "
+            f"{self.timeout * 1e3:.3g} ms"
+        )
+        if math.isfinite(before):
+            line += f"; the last two came {(since - before) * 1e3:.3g} ms apart"
+        return line + ")"
 
     def _Record(self, context, discrete_state):
         value = self._stamp(self._port.Eval(context))
         seen = discrete_state.get_mutable_value(self._seen)
         if value is not None and value != seen[0]:
-            seen[:] = (value, context.get_time())
+            seen[:] = (value, context.get_time(), seen[1])

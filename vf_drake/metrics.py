@@ -5,7 +5,8 @@ Layout::
     {"scenario", "trials", "ticks",
      "tick_time_us": {"median", "p99"},
      "status_counts": {REASON: count},             # every non-OK tick, by reason
-     "first_reports": {REASON: {"t", "seed", "fixtures", "message"}},  # why: its first tick
+     "first_reports": {REASON: {"t", "seed", "fixtures", "message",   # why: its first tick
+                                "last": {"t", "seed", "fixtures", "message"}}},  # and last
      "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit",     # fixtures not held
                                     "recovering_ticks", "recovering_from"}},
      "errors": {NAME: {"mean", "std", "max", "unit"}},
@@ -21,7 +22,9 @@ attenuation (dB, across trials; ``min`` is the worst trial) is from :mod:`vf_dra
 
 ``first_reports`` gives, for each reason in ``status_counts``, its first tick (``t`` in s, in
 the first trial it came in, by ``seed``), the fixtures involved and the controller's message
-(e.g. which bounds conflict).
+(e.g. which bounds conflict), and the same for its last tick (``last``, in the last trial it
+came in), which the summary prints when its message differs: a brief early fault does not
+hide a later one of the same reason.
 
 ``beyond_tolerance`` lists the fixtures whose logged error was outside the fixture's tolerance
 (:meth:`~vf_drake.fixtures.base.Fixture.violation`) by more than the solver's accepted slack
@@ -117,17 +120,18 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
 
 
 def _FirstReports(logs) -> dict:
-    """Each reason's first report (``first_reports``), from the trials' logs in order."""
+    """Each reason's first and last report (``first_reports``), from the trials' logs in
+    order."""
     out = {}
     for log in logs:
+        seed = log.meta.get("seed")
         for entry in log.meta.get("first_reports", []):  # absent from older logs
+            last = {**entry.get("last", entry), "seed": seed}  # older logs: the first alone
+            last = {key: last[key] for key in ("t", "seed", "fixtures", "message")}
             if entry["reason"] not in out:
-                out[entry["reason"]] = {
-                    "t": entry["t"],
-                    "seed": log.meta.get("seed"),
-                    "fixtures": entry["fixtures"],
-                    "message": entry["message"],
-                }
+                first = {key: entry[key] for key in ("t", "fixtures", "message")}
+                out[entry["reason"]] = {**first, "seed": seed}
+            out[entry["reason"]]["last"] = last
     return out
 
 
@@ -209,8 +213,10 @@ def FormatMetrics(metrics: dict) -> str:
         "holds: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")
     )
     for reason, first in metrics.get("first_reports", {}).items():
-        why = f": {first['message']}" if first["message"] else ""
-        lines.append(f"  first {reason} at {first['t']:.4g} s (seed {first['seed']}){why}")
+        lines.append(f"  first {reason} {_When(first)}")
+        last = first.get("last")
+        if last and last["message"] != first["message"]:
+            lines.append(f"  last {reason} {_When(last)}")
     beyond = metrics.get("beyond_tolerance", {})
     left = [
         f"{name} on {b['ticks']} of {b['of']} ticks (by up to {_fmt(b['max'])} {b['unit']})"
@@ -236,6 +242,12 @@ def FormatMetrics(metrics: dict) -> str:
                     f"{_fmt(m['max']):>10}  {m['unit']}"
                 )
     return "\n".join(lines)
+
+
+def _When(report: dict) -> str:
+    """A first or last report's "at 1.2 s (seed 0): why"."""
+    why = f": {report['message']}" if report["message"] else ""
+    return f"at {report['t']:.4g} s (seed {report['seed']}){why}"
 
 
 def _float(x) -> float | None:

@@ -12,7 +12,8 @@ Safety, in two layers:
 
 * a missing, malformed (a joint of the plant absent, a name twice, the counts disagreeing),
   non-finite or stale state (no new ``utime`` for ``timeout``) reads as NaN, on which the
-  controller holds (``NON_FINITE``) and latches its last command;
+  controller holds (``NON_FINITE``) and latches its last command; the receiver's ``fault``
+  says which (the joint, the age), and the controller's hold report names it;
 * the publisher sends a command only while the state is good and the command is within
   ``max_step`` of the measured position, joint by joint, so a command not computed from the
   robot's own state (the controller's default before ``Initialize``, on a forced publish, say)
@@ -54,6 +55,7 @@ class LcmRobotStateReceiver(LeafSystem):
         output_ports:
         - robot_state
         - state_time
+        - fault
 
     Input ports:
         message: The latest message (abstract ``lcmt_robot_state``), from an
@@ -63,17 +65,24 @@ class LcmRobotStateReceiver(LeafSystem):
         robot_state: [q; 0] (rad, m) in the plant's joint order, size 2n (the message has no
             velocities; the controller reads q alone); all NaN if no good message is fresh.
         state_time: The message's ``utime`` in seconds, or −∞ before the first; size 1.
+        fault: Why ``robot_state`` is NaN (abstract str), or "" while it is good: no state
+            yet, stale (for how long, and how far apart the last two came), malformed, a joint
+            missing, or a joint not finite (which). For the controller's ``robot_state_fault``.
 
     Args:
         joint_names: The plant's joint names in position order (``kinematics.joint_names``).
         period: How often the freshness is recorded (s): the control period.
         timeout: A message whose ``utime`` has not changed for longer than this (s of the
             diagram's time) is stale; > 0.
+        channel: The state channel, for ``fault``.
     """
 
-    def __init__(self, joint_names: list[str], *, period: float, timeout: float):
+    def __init__(
+        self, joint_names: list[str], *, period: float, timeout: float, channel: str = ""
+    ):
         super().__init__()
         self.joint_names = list(joint_names)
+        self.channel = channel
         self.timeout = float(timeout)
         n = len(self.joint_names)
         self._message = self.DeclareAbstractInputPort(
@@ -90,10 +99,25 @@ class LcmRobotStateReceiver(LeafSystem):
         )
         self.DeclareVectorOutputPort("robot_state", 2 * n, self._CalcState)
         self.DeclareVectorOutputPort("state_time", 1, self._CalcTime)
+        self.DeclareAbstractOutputPort("fault", lambda: AbstractValue.Make(""), self._CalcFault)
 
     def positions(self, message) -> np.ndarray | None:
         """q in the plant's order from a message (:func:`MessagePositions`)."""
         return MessagePositions(message, self.joint_names)
+
+    def Fault(self, context) -> str:
+        """The ``fault`` output's value: why the state is not good, or ""."""
+        message = self._message.Eval(context)
+        on = f" on '{self.channel}'" if self.channel else ""
+        if _NoneCame(message):
+            return f"no robot state{on} yet"
+        if not self._freshness.fresh(context, message):
+            return f"the robot state{on} is stale: {self._freshness.Staleness(context)}"
+        fault = MessageFault(message, self.joint_names)
+        return f"the robot state{on}: {fault}" if fault else ""
+
+    def _CalcFault(self, context, output):
+        output.set_value(self.Fault(context))
 
     def _CalcState(self, context, output: BasicVector):
         message = self._message.Eval(context)
@@ -174,16 +198,45 @@ def MessagePositions(message, joint_names) -> np.ndarray | None:
     """The positions of ``joint_names`` (in that order) from an ``lcmt_robot_state``, matched
     by name; None if a joint is missing or the message is malformed (a name twice, the counts
     disagreeing). The values may still be non-finite."""
+    return _Decode(message, joint_names)[0]
+
+
+def MessageFault(message, joint_names) -> str:
+    """What is wrong with an ``lcmt_robot_state`` for ``joint_names`` ("" if nothing): its
+    counts disagree, a name is twice, a joint is missing, or a joint is not finite."""
+    q, fault = _Decode(message, joint_names)
+    if fault or np.all(np.isfinite(q)):
+        return fault
+    bad = [f"'{joint_names[i]}' {q[i]}" for i in np.flatnonzero(~np.isfinite(q))]
+    return "not finite: " + ", ".join(bad)
+
+
+def _Quoted(names) -> str:
+    return ", ".join(f"'{name}'" for name in names)
+
+
+def _NoneCame(message) -> bool:
+    """Whether ``message`` is the subscriber's default: no message has come."""
+    return not message.num_joints and not message.joint_name
+
+
+def _Decode(message, joint_names) -> tuple[np.ndarray | None, str]:
+    """(q or None, why None: "" if q is there)."""
     names = list(message.joint_name)
     if message.num_joints != len(names) or len(message.joint_position) != len(names):
-        return None
-    if len(set(names)) != len(names):
-        return None
+        return None, (
+            f"malformed: num_joints {message.num_joints}, {len(names)} names, "
+            f"{len(message.joint_position)} positions"
+        )
     index = {name: i for i, name in enumerate(names)}
-    if any(name not in index for name in joint_names):
-        return None
+    if len(index) != len(names):
+        twice = sorted({name for name in names if names.count(name) > 1})
+        return None, f"malformed: {_Quoted(twice)} named twice"
+    missing = [name for name in joint_names if name not in index]
+    if missing:
+        return None, f"{_Quoted(missing)} missing (it names {_Quoted(names) or 'none'})"
     values = message.joint_position
-    return np.array([values[index[name]] for name in joint_names], dtype=float)
+    return np.array([values[index[name]] for name in joint_names], dtype=float), ""
 
 
 def MakeRobotStateMessage(names, q, time: float) -> lcmt_robot_state:
@@ -221,13 +274,18 @@ class LcmRobot(NamedTuple):
         while True:
             self.lcm.HandleSubscriptions(10)
             self.subscriber.ExecuteForcedEvents(context)  # the latest message into its state
-            q = self.receiver.positions(self.subscriber.get_output_port().Eval(context))
+            message = self.subscriber.get_output_port().Eval(context)
+            q = self.receiver.positions(message)
             if q is not None and np.all(np.isfinite(q)):
                 return q
             if time.monotonic() > deadline:
+                if _NoneCame(message):
+                    why = "none came (is the robot's driver running, on this URL and channel?)"
+                else:
+                    why = f"the last one: {MessageFault(message, self.receiver.joint_names)}"
                 raise FixtureError(
-                    f"no good robot state on '{self.state_channel}' within "
-                    f"{timeout:g} s (every joint of {self.receiver.joint_names}, finite)"
+                    f"no good robot state on '{self.state_channel}' at LCM "
+                    f"{self.lcm.get_lcm_url()} within {timeout:g} s: {why}"
                 )
 
 
@@ -271,7 +329,12 @@ def AddLcmRobot(
     )
     receiver = builder.AddNamedSystem(
         f"{name}.receiver",
-        LcmRobotStateReceiver(names, period=h, timeout=3.0 * h if timeout is None else timeout),
+        LcmRobotStateReceiver(
+            names,
+            period=h,
+            timeout=3.0 * h if timeout is None else timeout,
+            channel=state_channel,
+        ),
     )
     max_step = max_step_factor * controller.problem.joint_limits.rate * h
     publisher = builder.AddNamedSystem(
@@ -281,6 +344,7 @@ def AddLcmRobot(
     builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("message"))
     state = receiver.GetOutputPort("robot_state")
     builder.Connect(state, controller.GetInputPort("robot_state"))
+    builder.Connect(receiver.GetOutputPort("fault"), controller.GetInputPort("robot_state_fault"))
     builder.Connect(state, publisher.GetInputPort("robot_state"))
     builder.Connect(
         controller.GetOutputPort("joint_position_command"),

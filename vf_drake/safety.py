@@ -163,35 +163,50 @@ class TickReport:
 
 
 class FirstReports:
-    """The first report of each status other than OK in a run, and when it came (immutable).
+    """The first and the last report of each status other than OK in a run, and when they came
+    (immutable).
 
     What a summary of a run needs to say *why* it held, not only how often: the reason's first
-    tick, the fixtures involved and the message (e.g. which bounds conflict).
+    tick, the fixtures involved and the message (e.g. which bounds conflict), and its last
+    (a brief early fault must not hide a later one of the same status).
 
     Attributes:
-        entries: ``((status, t (s), report), ...)``, in the order the statuses first came.
+        entries: ``((status, t (s), report), ...)``, the first of each status, in the order
+            the statuses first came.
+        lasts: The same for the last report of each status, in the same order.
     """
 
-    __slots__ = ("_seen", "entries")
+    __slots__ = ("_index", "entries", "lasts")
 
-    def __init__(self, entries: tuple = ()):
+    def __init__(self, entries: tuple = (), lasts: tuple | None = None):
         self.entries = tuple(entries)
-        self._seen = frozenset(status for status, _, _ in self.entries)
+        self.lasts = self.entries if lasts is None else tuple(lasts)
+        self._index = {status: i for i, (status, _, _) in enumerate(self.entries)}
 
     def __contains__(self, status: Status) -> bool:
-        return status in self._seen
+        return status in self._index
 
     def With(self, status: Status, t: float, report: TickReport) -> "FirstReports":
-        """These reports and ``report``, the first of ``status``, at time t (s)."""
-        return FirstReports((*self.entries, (status, float(t), report)))
+        """These reports and ``report``, of ``status``, at time t (s): its first, or its last
+        so far."""
+        entry = (status, float(t), report)
+        i = self._index.get(status)
+        if i is None:
+            return FirstReports((*self.entries, entry), (*self.lasts, entry))
+        return FirstReports(self.entries, (*self.lasts[:i], entry, *self.lasts[i + 1 :]))
 
     def AsDicts(self) -> list[dict]:
-        """``[{"reason", "t", "fixtures", "message"}]``, for a log's metadata (JSON)."""
+        """``[{"reason", "t", "fixtures", "message", "last": {"t", "fixtures", "message"}}]``,
+        for a log's metadata (JSON)."""
         return [
-            {"reason": s.reason, "t": t, "fixtures": list(r.fixtures), "message": r.message}
-            for s, t, r in self.entries
+            {**_AsDict(r, t), "reason": s.reason, "last": _AsDict(last, last_t)}
+            for (s, t, r), (_, last_t, last) in zip(self.entries, self.lasts, strict=True)
         ]
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state by deepcopy each tick; an immutable record can be shared.
         return self
+
+
+def _AsDict(report: TickReport, t: float) -> dict:
+    return {"t": t, "fixtures": list(report.fixtures), "message": report.message}
