@@ -372,13 +372,44 @@ def test_the_driver_cycles_at_the_servo_rate_whatever_the_control_period():
     np.testing.assert_allclose(set_point[7:], 1e-3 / 0.04, rtol=1e-6)  # float32 commands
 
 
+def test_a_command_too_far_from_the_set_point_is_refused_and_counted(caplog):
+    """A stray command (20 rate-limited steps away, from another publisher, say) had moved the
+    simulated robot in one set-point; a real driver refuses a discontinuous command."""
+    scenario = line_scenario(time_step=1e-3)
+    driver = BuildRobotDriver(scenario, plant_mode="kinematic", lcm=DrakeLcm("memq://"))
+    rate = driver.servo.max_step / (5.0 * scenario.control_period)
+    names = driver.servo.joint_names
+    robot = StartRobotDriver(driver, realtime_rate=0.0)
+    channel = scenario.plant.command_channel
+    stray = driver.q0.copy()
+    stray[2] += 20 * rate[2] * scenario.control_period
+    for k in range(5):  # the same stray command, and a newer one
+        driver.lcm.Publish(channel, MakeRobotStateMessage(names, stray, 1e-3 * (k // 3)).encode())
+        robot.AdvanceTo((k + 1) * 1e-3)
+    context = driver.servo.GetMyContextFromRoot(robot.get_context())
+    np.testing.assert_array_equal(
+        driver.servo.GetOutputPort("set_point").Eval(context), np.r_[driver.q0, np.zeros(7)]
+    )
+    assert driver.servo.GetOutputPort("refused").Eval(context)[0] == 2  # once per message
+    assert driver.servo.GetOutputPort("commands").Eval(context)[0] == 0
+    warned = [r.getMessage() for r in caplog.records if "refused a command" in r.getMessage()]
+    assert len(warned) == 1 and f"at joint '{names[2]}' (rad or m), 4 × max_step" in warned[0]
+    # A command within reach is taken at once: the robot was not latched.
+    near = driver.q0 + 0.9 * driver.servo.max_step
+    driver.lcm.Publish(channel, MakeRobotStateMessage(names, near, 0.01).encode())
+    robot.AdvanceTo(0.0075)
+    np.testing.assert_allclose(
+        driver.servo.GetOutputPort("set_point").Eval(context)[:7], near, atol=1e-6
+    )
+
+
 def test_a_command_that_does_not_decode_is_dropped_and_the_last_one_kept():
     scenario = line_scenario(time_step=1e-3)
     driver = BuildRobotDriver(scenario, plant_mode="kinematic", lcm=DrakeLcm("memq://"))
     names = driver.servo.joint_names
     robot = StartRobotDriver(driver, realtime_rate=0.0)
     channel = scenario.plant.command_channel
-    q1 = driver.q0 + 1e-3
+    q1 = driver.q0 + 0.5 * driver.servo.max_step  # within reach of one command
     driver.lcm.Publish(channel, MakeRobotStateMessage(names, q1, 0.0).encode())
     robot.AdvanceTo(0.01)
     for k in range(20):  # Drake's own serializer raised out of AdvanceTo on the first

@@ -12,11 +12,15 @@ on hardware.
 As a position-controlled robot's driver does, it holds where it starts (the scenario's initial
 joints) until the first command, keeps the last command when commands stop, and ignores a
 command that is malformed, not finite, or not newer than the last one (after commands have
-stopped for a moment, one of another time starts a new session: a controller run again).
+stopped for a moment, one of another time starts a new session: a controller run again). It
+refuses a command farther from its set-point than :data:`MAX_COMMAND_STEPS` steps of the
+joint's velocity limit over a control period, as a real driver refuses a discontinuous one:
+the robot holds its set-point, and the refusals are counted and the first is logged.
 """
 
 import copy
 import dataclasses
+import logging
 import math
 import sys
 import time
@@ -38,9 +42,15 @@ DRIVER_PLANT_MODES = ("dynamic", "kinematic")
 #: A command older than this many control periods is the last one: the set-point stops moving.
 STOPPED_PERIODS = 2.0
 
+#: The farthest a command may be from the set-point, in steps of each joint's velocity limit ×
+#: the control period (the controller's own margin, ``AddLcmRobot``'s ``max_step_factor``).
+MAX_COMMAND_STEPS = 5.0
+
 # LcmCommandServo's bookkeeping state: [the latest command's utime (µs), the diagram time it
-# arrived (s), commands taken].
-_LATEST_UTIME, _ARRIVAL, _COUNT = range(3)
+# arrived (s), commands taken, commands refused, the last refused one's utime (µs)].
+_LATEST_UTIME, _ARRIVAL, _COUNT, _REFUSED, _REFUSED_UTIME = range(5)
+
+_log = logging.getLogger("vf_drake")
 
 
 class LcmCommandServo(LeafSystem):
@@ -54,6 +64,7 @@ class LcmCommandServo(LeafSystem):
         output_ports:
         - set_point
         - commands
+        - refused
 
     Input ports:
         message: The latest command (abstract ``lcmt_robot_state``), from an
@@ -65,15 +76,27 @@ class LcmCommandServo(LeafSystem):
             their ``utime`` difference — until no new command has come for
             :data:`STOPPED_PERIODS` control periods, then 0.
         commands: How many good commands were taken, size 1.
+        refused: How many good, newer commands were refused for being more than ``max_step``
+            from the set-point, size 1.
 
     Args:
         joint_names: The robot's joint names in position order (commands match by name).
         q0: Where the robot starts (rad, m), shape (n,).
         period: How often the latest message is read (s): the servo's cycle.
         control_period: How often commands come (s); ``period`` if None.
+        max_step: The farthest a command may be from the set-point per joint (rad, m), shape
+            (n,) or scalar, > 0; None takes any.
     """
 
-    def __init__(self, joint_names, q0, *, period: float, control_period: float | None = None):
+    def __init__(
+        self,
+        joint_names,
+        q0,
+        *,
+        period: float,
+        control_period: float | None = None,
+        max_step=None,
+    ):
         super().__init__()
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -81,15 +104,21 @@ class LcmCommandServo(LeafSystem):
         if q0.shape != (n,) or not np.all(np.isfinite(q0)):
             raise ScenarioError(f"the robot's start must be {n} finite joint positions")
         self._n = n
+        self.max_step = None
+        if max_step is not None:
+            self.max_step = np.broadcast_to(np.asarray(max_step, dtype=float), (n,)).copy()
+            if not np.all(np.isfinite(self.max_step) & (self.max_step > 0)):
+                raise ScenarioError(f"max_step must be finite and > 0 per joint; got {max_step}")
         self._stopped_after = STOPPED_PERIODS * float(control_period or period)
         self._message = self.DeclareAbstractInputPort(
             "message", AbstractValue.Make(lcmt_robot_state())
         )
         self._set_point = self.DeclareDiscreteState(np.r_[q0, np.zeros(n)])
-        self._book = self.DeclareDiscreteState(np.array([-1.0, -math.inf, 0.0]))
+        self._book = self.DeclareDiscreteState(np.array([-1.0, -math.inf, 0.0, 0.0, -1.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
         self.DeclareStateOutputPort("set_point", self._set_point)
-        self.DeclareVectorOutputPort("commands", 1, self._CalcCommands)
+        self.DeclareVectorOutputPort("commands", 1, self._CalcCount(_COUNT))
+        self.DeclareVectorOutputPort("refused", 1, self._CalcCount(_REFUSED))
 
     def _Update(self, context, discrete_state):
         n = self._n
@@ -104,19 +133,49 @@ class LcmCommandServo(LeafSystem):
         # Once commands have stopped, another utime starts a new session (a controller run
         # again counts its time from 0; the last message of the one before stays read).
         restart = stopped and message.utime != book[_LATEST_UTIME]
-        if good and (newer or restart):
+        take = good and (newer or restart)
+        if take and self._TooFar(q, set_point[:n], message.utime, book):
+            take = False  # counted and logged; the set-point holds
+        if take:
             if book[_LATEST_UTIME] >= 0.0 and newer and not stopped:
                 elapsed = (message.utime - book[_LATEST_UTIME]) * 1e-6
                 set_point[n:] = (q - set_point[:n]) / elapsed
             else:
                 set_point[n:] = 0.0
             set_point[:n] = q
-            book[:] = (message.utime, now, book[_COUNT] + 1.0)
+            book[[_LATEST_UTIME, _ARRIVAL, _COUNT]] = (message.utime, now, book[_COUNT] + 1.0)
         elif stopped:
             set_point[n:] = 0.0  # commands stopped: hold the last one
 
-    def _CalcCommands(self, context, output):
-        output.SetFromVector([context.get_discrete_state(self._book).value()[_COUNT]])
+    def _TooFar(self, q, set_point, utime, book) -> bool:
+        """Whether a command q is beyond ``max_step`` of the set-point: then it is counted (once
+        per message, read again each cycle while it is the latest) and the first is logged."""
+        if self.max_step is None:
+            return False
+        far = np.abs(q - set_point) / self.max_step
+        if np.all(far <= 1.0):
+            return False
+        if utime == book[_REFUSED_UTIME]:
+            return True
+        book[_REFUSED_UTIME] = utime
+        book[_REFUSED] += 1.0
+        if book[_REFUSED] == 1.0:
+            worst = int(np.argmax(far))
+            _log.warning(
+                "robot driver: refused a command %.3g from the set-point at joint '%s' (rad or "
+                "m), %.3g × max_step %.3g; later refusals are counted, not logged",
+                q[worst] - set_point[worst],
+                self.joint_names[worst],
+                far[worst],
+                self.max_step[worst],
+            )
+        return True
+
+    def _CalcCount(self, entry: int):
+        def calc(context, output):
+            output.SetFromVector([context.get_discrete_state(self._book).value()[entry]])
+
+        return calc
 
 
 class RobotStateEncoder(LeafSystem):
@@ -177,7 +236,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     Raises:
         ScenarioError: An unknown plant mode, or an LCM URL that does not open.
     """
-    from vf_drake.diagram import AddSimulatedRobot, MakeControlModel
+    from vf_drake.diagram import AddSimulatedRobot, ControlJointLimits, MakeControlModel
     from vf_drake.errors import format_choices
     from vf_drake.kinematics import joint_names
     from vf_drake.lcm_bus import OpenLcm, Subscriber
@@ -200,9 +259,20 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
         "driver_lcm.commands",
         Subscriber(config.command_channel, lcmt_robot_state, interface),
     )
+    # The robot's own velocity limits (the controller's are these × rate_scale).
+    unscaled = dataclasses.replace(
+        scenario, robot=dataclasses.replace(scenario.robot, rate_scale=1.0)
+    )
+    rate = ControlJointLimits(unscaled, model.plant).rate
     servo = builder.AddNamedSystem(
         "servo",
-        LcmCommandServo(names, model.q0, period=cycle, control_period=scenario.control_period),
+        LcmCommandServo(
+            names,
+            model.q0,
+            period=cycle,
+            control_period=scenario.control_period,
+            max_step=MAX_COMMAND_STEPS * rate * scenario.control_period,
+        ),
     )
     builder.Connect(commands.get_output_port(), servo.GetInputPort("message"))
     state, _, plant = AddSimulatedRobot(
@@ -240,7 +310,7 @@ def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=
         say: Called with a line at the start and one at the end (stderr by default).
 
     Returns:
-        ``{"simulated_s", "wall_s", "commands"}``.
+        ``{"simulated_s", "wall_s", "commands", "refused"}``.
 
     Raises:
         SimulationError: Drake could not step the simulated robot (its plant diverged, say).
@@ -274,9 +344,16 @@ def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=
         "simulated_s": context.get_time(),
         "wall_s": time.perf_counter() - start,
         "commands": int(driver.servo.GetOutputPort("commands").Eval(servo_context)[0]),
+        "refused": int(driver.servo.GetOutputPort("refused").Eval(servo_context)[0]),
     }
+    refused = (
+        f", {summary['refused']} refused (more than {MAX_COMMAND_STEPS:g} rate-limited steps "
+        "from the set-point)"
+        if summary["refused"]
+        else ""
+    )
     say(
         f"robot driver: stopped after {summary['simulated_s']:.2f} s, "
-        f"{summary['commands']} commands taken"
+        f"{summary['commands']} commands taken{refused}"
     )
     return summary
