@@ -7,6 +7,7 @@ import pytest
 
 from vf_drake.kinematics import FrameKinematics, TaskFrame
 from vf_drake.logs import ARRAYS, TrialLog
+from vf_drake.safety import Status
 from vf_drake.simulation import RunScenario
 from vf_drake.tremor import TremorAttenuation, accumulated_rotation, band_power, trial_attenuation
 
@@ -116,18 +117,36 @@ def test_no_tremor_or_too_short_gives_no_figure():
         "tremor_attenuation_angular_db": None,
     }
     short = synthetic_log(0.1, seconds=0.3)
-    assert trial_attenuation(short, frame, FakeKinematics()) == {
-        "translation": None,
-        "rotation": None,
-    }
+    assert _figures(trial_attenuation(short, frame, FakeKinematics())) == (None, None)
     # One row per 50 ms control tick cannot resolve 12 Hz.
     coarse = synthetic_log(0.1).truncated(4000)
     for name in ARRAYS:
         setattr(coarse, name, getattr(coarse, name)[::50])
-    assert trial_attenuation(coarse, frame, FakeKinematics()) == {
-        "translation": None,
-        "rotation": None,
-    }
+    assert _figures(trial_attenuation(coarse, frame, FakeKinematics())) == (None, None)
+
+
+def _figures(result) -> tuple:
+    return result["translation"], result["rotation"]
+
+
+def test_a_held_run_gives_no_figure_and_a_pinned_tool_a_lower_bound():
+    """Held, the robot passes no tremor because it does not move (a held run had read 251 dB);
+    pinned by a fixture, the motion left is rounding, and the figure only a bound."""
+    frame = TaskFrame("tip", "tip")
+    held = synthetic_log(0.0)
+    held.status[:, 0] = float(Status.INPUT_OUT_OF_RANGE)
+    held.status[: len(held.t) // 3, 0] = float(Status.OK)  # moving on a third of the ticks
+    assert _figures(trial_attenuation(held, frame, FakeKinematics())) == (None, None)
+    pinned = synthetic_log(0.1)
+    pinned.q[:, :3] = 0.1 + 1e-6 * pinned.tremor[:, 3:]  # the tip held: 50 pm of 50 µm
+    result = trial_attenuation(pinned, frame, FakeKinematics())
+    assert result["lower_bound"] == {"translation": True, "rotation": False}
+    # The 1 nm floor against 50 µm RMS on each of three axes: 10 log10(3 (5e-5)² / 1e-18).
+    assert result["translation"] == pytest.approx(98.75, abs=0.2)
+    figure = TremorAttenuation([pinned, synthetic_log(0.1)], frame, FakeKinematics())
+    assert figure["tremor_attenuation_db"]["lower_bound"]
+    assert figure["tremor_attenuation_db"]["min"] == pytest.approx(20.0, abs=0.2)
+    assert not figure["tremor_attenuation_angular_db"]["lower_bound"]
 
 
 def test_force_sensor_with_fixtures_attenuates_tremor_by_20_db():

@@ -11,7 +11,8 @@ Layout::
                                     "recovering_ticks", "recovering_from"}},
      "errors": {NAME: {"mean", "std", "max", "unit"}},
      "values": {NAME: {"mean", "std", "max", "unit"}},
-     "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame"} or null,
+     "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame",
+                               "lower_bound"} or null,
      "tremor_attenuation_angular_db": (the same, for rotation) or null}
 
 For each error, ``mean`` and ``std`` are across trials of each trial's mean (the paper reports
@@ -203,10 +204,11 @@ def FormatMetrics(metrics: dict) -> str:
     ):
         figure = metrics.get(key)
         if figure:
+            at_least = "≥ " if figure.get("lower_bound") else ""  # absent from older metrics
             lines.append(
                 f"{label} ({figure['band_hz'][0]:g}–{figure['band_hz'][1]:g} Hz, "
-                f"{figure['frame']}): mean {_fmt(figure['mean'])} dB, "
-                f"worst trial {_fmt(figure['min'])} dB"
+                f"{figure['frame']}): mean {at_least}{_fmt(figure['mean'])} dB, "
+                f"worst trial {at_least}{_fmt(figure['min'])} dB"
             )
     counts = metrics["status_counts"]
     lines.append(
