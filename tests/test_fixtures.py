@@ -320,6 +320,36 @@ def test_fixture_parameters_are_validated(tip):
         StayOnPoint("p", tip, [0, 0, 0], weight=0)
     with pytest.raises(FixtureError, match="recovery must be 'approach' or 'strict'"):
         StayOnPoint("p", tip, [0, 0, 0], recovery="sometimes")
+    # Finite but absurd: a weight of 1e300 had made every tick's solve fail.
+    with pytest.raises(FixtureError, match=r"weight must be ≤ 1e\+06; got 1e\+300"):
+        StayOnPoint("p", tip, [0, 0, 0], weight=1e300)
+    with pytest.raises(FixtureError, match=r"correction_speed must be ≤ 1e\+06"):
+        StayOnPoint("p", tip, [0, 0, 0], correction_speed=1e7)
+    # An angle's error is at most π: a larger tolerance voids the fixture.
+    with pytest.raises(FixtureError, match=r"tolerance must be ≤ 3.14159; got 5"):
+        MaintainDirection("d", tip, [0, 0, 1], tolerance=5.0)
+    assert StayOnPoint("p", tip, [0, 0, 0], capture_distance=math.inf).capture_distance == math.inf
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        # float() takes True as 1 (a 1 m ball) and "0.001" as a number.
+        (lambda tip: StayOnPoint("p", tip, [0, 0, 0], tolerance=True), "fixture 'p': tolerance"),
+        (lambda tip: StayOnPoint("p", tip, [0, 0, 0], weight="2"), "fixture 'p': weight"),
+        (lambda tip: RotateAroundLine("c", tip, [0, 0, 1], angle="0.5"), "fixture 'c': angle"),
+        # Documented 3-vectors: a 2-vector had failed at the first Solve, in numpy's matmul.
+        (lambda tip: Line([0, 0, 0.29], [0, 1]), "a line's direction must be 3 finite numbers"),
+        (lambda tip: TaskFrame("t", "tool_tip", axis_F=(0, 1)), "TaskFrame 't' axis_F must be 3"),
+        (lambda tip: TaskFrame("t", 5), "TaskFrame 't': parent_frame must be a frame's name"),
+        (lambda tip: TaskFrame("t", "tool", X_PF=[0, 0, 1]), "X_PF must be a RigidTransform"),
+        (lambda tip: TaskFrame("t", "tool", model_instance=3), "model_instance must be a model"),
+    ],
+    ids=["bool", "string", "angle_string", "line_2d", "axis_2d", "parent", "pose", "instance"],
+)
+def test_a_number_or_vector_of_the_wrong_kind_is_refused_when_made(tip, make, message):
+    with pytest.raises(FixtureError, match=message):
+        make(tip)
 
 
 @pytest.mark.parametrize(

@@ -542,6 +542,34 @@ REFUSED_ON_BUILD = [
         "angle_deg: 15, hold_roll: true}]}\n",
         "field 'task.fixtures[0]': StayOnPoint has no angle_deg, hold_roll (its fields:",
     ),
+    (  # a field another type reads is refused even at that type's default
+        "default_angle_on_a_line",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: MoveAlongLine, name: l, frame: tip, "
+        "direction: [1, 0, 0], angle_deg: 90, hold_roll: false}]}\n",
+        "field 'task.fixtures[0]': MoveAlongLine has no angle_deg, hold_roll (its fields:",
+    ),
+    (  # finite, and every tick's solve failed
+        "absurd_weight",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayAbovePlane, name: f, frame: tip, "
+        "normal: [0, 0, 1], weight: 1.0e300}]}\n",
+        "field 'task.fixtures[0]': fixture 'f': weight must be ≤ 1e+06; got 1e+300",
+    ),
+    (
+        "absurd_angle",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: MaintainDirection, name: d, "
+        "frame: tip, tolerance_deg: 1.0e300}]}\n",
+        "field 'task.fixtures[0]': tolerance_deg must be from 0 to 180; got 1e+300",
+    ),
+    (
+        "absurd_capture",
+        {},
+        TIP + "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
+        "capture_distance: 1.0e300}]}\n",
+        "field 'task.fixtures[0]': fixture 'p': capture_distance must be ≤ 1e+06",
+    ),
 ]
 
 

@@ -48,23 +48,28 @@ class FixtureConfig:
         normal: VF5's free-side normal.
         relative_to: A frame of the scene in which point/direction/normal are expressed, at
             the initial configuration; empty means the world.
-        angle_deg: VF4's angle γ between the frame axis and the line (deg).
+        angle_deg: VF4's angle γ between the frame axis and the line (deg); 90 if empty.
         tolerance: ε (m for positions, rad for angles); empty takes the fixture's default.
         tolerance_deg: ε for angular fixtures (MaintainDirection, RotateAroundLine), in
             degrees (instead of ``tolerance``).
         on_plane_tolerance: VF5's ε₅ (m); empty means the half-space only.
-        representation: ``exact`` or ``polyhedral``.
+        representation: ``exact`` (if empty) or ``polyhedral``.
         facets: ``[n]`` (n-gon) or ``[n, m]`` (the paper's n×m sphere); empty = default.
-        recovery: ``approach`` or ``strict``.
-        weight: The objective weight.
-        hold_roll: VF2/VF4: bound the roll about the axis too (the paper's literal form).
-        components: FollowInput: ``all``, ``translation`` or ``rotation``.
+        recovery: ``approach`` (if empty) or ``strict``.
+        weight: The objective weight, ≤ 10⁶; 1 if empty.
+        hold_roll: VF2/VF4: bound the roll about the axis too (the paper's literal form);
+            false if empty.
+        components: FollowInput: ``all`` (if empty), ``translation`` or ``rotation``.
         correction_speed: m/s or rad/s; empty takes the default.
         capture_distance: How far outside its tolerance the fixture still pulls the frame
             back on its own (m, or rad for angular fixtures); empty takes the default (2 mm,
             5°). Farther out only the user moves it, and the error may not grow.
-        approach_time: StayAbovePlane: τ (s) of a damped approach to the plane (0: a hard
-            stop, as the paper's).
+        approach_time: StayAbovePlane: τ (s) of a damped approach to the plane (0, if empty:
+            a hard stop, as the paper's).
+
+    Every field a fixture's type reads is optional but its vectors (see the module doc); one
+    it does not read must be left out (:data:`FIELDS`). Numbers are bounded by 10⁶ (m, s, a
+    weight), and angles by 180°.
     """
 
     type: str = ""
@@ -74,24 +79,24 @@ class FixtureConfig:
     direction: list[float] = field(default_factory=list)
     normal: list[float] = field(default_factory=list)
     relative_to: str = ""
-    angle_deg: float = 90.0
+    angle_deg: float | None = None
     tolerance: float | None = None
     tolerance_deg: float | None = None
     on_plane_tolerance: float | None = None
-    representation: str = "exact"
+    representation: str = ""
     facets: list[int] = field(default_factory=list)
-    recovery: str = "approach"
-    weight: float = 1.0
-    hold_roll: bool = False
-    components: str = "all"
+    recovery: str = ""
+    weight: float | None = None
+    hold_roll: bool | None = None
+    components: str = ""
     correction_speed: float | None = None
     capture_distance: float | None = None
-    approach_time: float = 0.0
+    approach_time: float | None = None
 
 
 #: The fields each fixture type reads, beyond ``type``, ``name`` and ``frame``: any other
-#: field set to a value of its own is refused, so that a key meant for another fixture (an
-#: angle on a line, degrees on a distance) is not silently ignored.
+#: field given is refused, so that a key meant for another fixture (an angle on a line,
+#: degrees on a distance) is not silently ignored.
 _BOUND = ("representation", "facets", "recovery", "weight", "correction_speed", "capture_distance")
 FIELDS = {
     "StayOnPoint": ("point", "relative_to", "tolerance", *_BOUND),
@@ -128,9 +133,6 @@ FIELDS = {
 }
 
 
-_DEFAULTS = FixtureConfig()
-
-
 def BuildFixture(config: FixtureConfig, context, *, field_name: str):
     """Builds the fixture ``config`` describes, with the task context's initial poses.
 
@@ -149,7 +151,7 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
         f.name
         for f in fields(config)
         if f.name not in ("type", "name", "frame", *FIELDS[config.type])
-        and getattr(config, f.name) != getattr(_DEFAULTS, f.name)
+        and _Given(getattr(config, f.name))
     ]
     if unused:
         fail(
@@ -158,6 +160,10 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
         )
     if config.tolerance is not None and config.tolerance_deg is not None:
         fail("give tolerance (SI) or tolerance_deg, not both")
+    for key in ("tolerance_deg", "angle_deg"):  # rad beyond π would name the wrong unit
+        value = getattr(config, key)
+        if value is not None and not 0.0 <= value <= 180.0:
+            fail(f"{key} must be from 0 to 180; got {value:g}")
     frame = context.frame(config.frame, field=f"{field_name}.frame")
     k0 = context.kinematics(frame)
     try:
@@ -177,16 +183,13 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
         d = _vector(fail, name, values)
         return X.rotation() @ d if X is not None else d
 
-    common = dict(
-        weight=config.weight,
-        representation=config.representation,
-        recovery=config.recovery,
-    )
+    common = {
+        key: getattr(config, key)
+        for key in ("weight", "representation", "recovery", "correction_speed", "capture_distance")
+        if _Given(getattr(config, key))
+    }
     if config.facets:
         common["facets"] = config.facets[0] if len(config.facets) == 1 else tuple(config.facets)
-    for key in ("correction_speed", "capture_distance"):
-        if getattr(config, key) is not None:
-            common[key] = getattr(config, key)
     tolerance = config.tolerance
     if config.tolerance_deg is not None:
         tolerance = math.radians(config.tolerance_deg)
@@ -207,9 +210,10 @@ def _Construct(config, frame, k0, point, direction, common, fail):
     kind = config.type
     if kind == "StayOnPoint":
         return StayOnPoint(config.name, frame, point(k0.p_WF), **common)
+    hold_roll = {"hold_roll": config.hold_roll} if config.hold_roll is not None else {}
     if kind == "MaintainDirection":
         d = direction(config.direction, "direction", k0.axis_W)
-        return MaintainDirection(config.name, frame, d, hold_roll=config.hold_roll, **common)
+        return MaintainDirection(config.name, frame, d, **hold_roll, **common)
     if kind == "MoveAlongLine":
         d = direction(config.direction, "direction", None)
         if d is None:
@@ -219,10 +223,8 @@ def _Construct(config, frame, k0, point, direction, common, fail):
         d = direction(config.direction, "direction", None)
         if d is None:
             fail("RotateAroundLine needs a direction")
-        angle = math.radians(config.angle_deg)
-        return RotateAroundLine(
-            config.name, frame, d, angle=angle, hold_roll=config.hold_roll, **common
-        )
+        angle = math.radians(90.0 if config.angle_deg is None else config.angle_deg)
+        return RotateAroundLine(config.name, frame, d, angle=angle, **hold_roll, **common)
     if kind == "StayAbovePlane":
         n = direction(config.normal, "normal", None)
         if n is None:
@@ -233,10 +235,11 @@ def _Construct(config, frame, k0, point, direction, common, fail):
             point(k0.p_WF),
             n,
             on_plane_tolerance=config.on_plane_tolerance,
-            approach_time=config.approach_time,
+            approach_time=config.approach_time or 0.0,
             **common,
         )
-    return FollowInput(config.name, frame, components=config.components, weight=config.weight)
+    components = {"components": config.components} if config.components else {}
+    return FollowInput(config.name, frame, **components, **common)
 
 
 def _WarnIfBeyondCapture(fixture, k0, field_name: str) -> None:
@@ -257,6 +260,11 @@ def _WarnIfBeyondCapture(fixture, k0, field_name: str) -> None:
             fixture.capture_distance * scale,
             unit,
         )
+
+
+def _Given(value) -> bool:
+    """Whether a field was given in the file: its default is None, "" or []."""
+    return value is not None and value != "" and value != []
 
 
 def _vector(fail, name, values) -> np.ndarray:

@@ -20,6 +20,7 @@ from pydrake.multibody.tree import (
     ModelInstanceIndex,
 )
 
+from vf_drake.checks import finite_vector
 from vf_drake.errors import FixtureError, ModelError, format_choices
 from vf_drake.geometry import unit
 
@@ -45,9 +46,23 @@ class TaskFrame:
     model_instance: str | None = None
 
     def __post_init__(self):
-        if not self.name:
-            raise FixtureError("a TaskFrame needs a non-empty name")
-        axis = unit(self.axis_F, name=f"TaskFrame '{self.name}' axis_F")
+        if not isinstance(self.name, str) or not self.name:
+            raise FixtureError(f"a TaskFrame needs a non-empty name; got {self.name!r}")
+        where = f"TaskFrame '{self.name}'"
+        if not isinstance(self.parent_frame, str) or not self.parent_frame:
+            raise FixtureError(
+                f"{where}: parent_frame must be a frame's name; got {self.parent_frame!r}"
+            )
+        if not isinstance(self.X_PF, RigidTransform):
+            raise FixtureError(
+                f"{where}: X_PF must be a RigidTransform; got {type(self.X_PF).__name__}"
+            )
+        if self.model_instance is not None and not isinstance(self.model_instance, str):
+            raise FixtureError(
+                f"{where}: model_instance must be a model's name or None; got "
+                f"{self.model_instance!r}"
+            )
+        axis = unit(finite_vector(self.axis_F, f"{where} axis_F"), name=f"{where} axis_F")
         object.__setattr__(self, "axis_F", tuple(float(a) for a in axis))
 
 
