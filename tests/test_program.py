@@ -96,7 +96,7 @@ def test_duplicate_fixture_names_are_refused(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm)
     a = point_at_tip(tip, tip_kinematics)
     b = point_at_tip(tip, tip_kinematics)
-    with pytest.raises(SolverError, match=r"fixture names must be unique; repeated: \['pivot'\]"):
+    with pytest.raises(FixtureError, match=r"fixture names must be unique; repeated: \['pivot'\]"):
         FixtureProgram([a, b], limits)
 
 

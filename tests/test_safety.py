@@ -1,6 +1,7 @@
 """The hold-or-command decision of §22.2.2: every unsafe tick holds and says why."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -198,6 +199,9 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
         ),
         (Q0, np.zeros(5), H, r"V_user must be \[ω; v\], shape \(6,\); got \(5,\)"),
         (Q0, None, H, r"V_user must be \[ω; v\], shape \(6,\); got \(\)"),
+        # Checked before the reading: a caller's error is not hidden by a NaN q's hold.
+        (Q0 * math.nan, np.zeros(3), H, r"V_user must be \[ω; v\], shape \(6,\); got \(3,\)"),
+        (Q0, "abc", H, "V_user must be 6 numbers, \\[ω; v\\]; got 'abc'"),
         (Q0, np.zeros(6), 0.0, "the period must be finite and > 0 s; got 0.0"),
         (Q0, np.zeros(6), math.nan, "the period must be finite and > 0 s; got nan"),
         (Q0, np.zeros(6), None, "the period must be finite and > 0 s; got None"),
@@ -262,3 +266,30 @@ def test_a_joint_limited_on_one_side_still_reads_out_of_range(lower, upper, read
     assert (why is not None) == out
     if out:
         assert why.startswith(f"joint 'stage' reads {reading:.6g}, beyond its limits")
+
+
+def test_a_phase_of_the_wrong_type_is_an_error_and_one_out_of_range_a_hold(
+    arm, tip, tip_kinematics
+):
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
+    with pytest.raises(FixtureError, match="phase must be an int; got '0'"):
+        problem.Solve(Q0, np.zeros(6), H, phase="0")
+    held = problem.Solve(Q0, np.zeros(6), H, phase=5).report
+    assert held.status == Status.INPUT_INVALID and held.message == "phase 5 is not in 0..0"
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"regularization": [1.0, 2.0]}, "regularization has 2 entries, expected 1"),
+        ({"lower": ["a"]}, "lower must be numbers; got ['a']"),
+        ({"rate": [None]}, "every rate limit must be finite and > 0"),
+    ],
+    ids=["regularization_length", "lower_text", "rate_none"],
+)
+def test_malformed_joint_limits_name_what_is_wrong(kwargs, message):
+    # numpy's broadcast or conversion error had named nothing.
+    arguments = {"lower": [-1.0], "upper": [1.0], "rate": [1.0], **kwargs}
+    rest = {k: arguments.pop(k) for k in ("regularization",) if k in arguments}
+    with pytest.raises(FixtureError, match=re.escape(f"joint limits: {message}")):
+        JointLimits(arguments["lower"], arguments["upper"], arguments["rate"], **rest)

@@ -1,6 +1,7 @@
 """Sequencer: a phase ends once every goal has been met for ``dwell`` consecutive checks."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -155,3 +156,20 @@ def test_bad_arguments_raise(phases, kw, message):
     with pytest.raises(FixtureError) as info:
         Sequencer(phases, **kw)
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda m: Phase("a", [m], [1]), "phase 'a': goals must be Goals; got a int"),
+        (lambda m: Phase("a", [m], Goal(m, 0.1)), "phase 'a': goals must be a list of Goals"),
+        (lambda m: Goal("x", 1e-3), "a goal's measure must be a Fixture; got a str"),
+        (lambda m: Goal(m, "a"), "goal 'm': threshold must be finite and ≥ 0; got 'a'"),
+        (lambda m: Goal(m, -1.0), "goal 'm': threshold must be finite and ≥ 0; got -1.0"),
+    ],
+    ids=["goal_int", "lone_goal", "measure_str", "threshold_str", "threshold_negative"],
+)
+def test_malformed_goals_are_refused_when_made(make, message):
+    # A goal not a Goal had raised an AttributeError from inside VirtualFixtureProblem.
+    with pytest.raises(FixtureError, match=f"^{re.escape(message)}"):
+        make(StayOnPoint("m", FRAME, [0.0, 0.0, 0.0]))

@@ -12,6 +12,7 @@ the goals that end it; a single list of fixtures is one phase.
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from numbers import Real
 
 import numpy as np
 
@@ -45,8 +46,17 @@ class Goal:
     threshold: float
 
     def __post_init__(self):
-        if not (math.isfinite(self.threshold) and self.threshold >= 0):
-            raise FixtureError(f"goal '{self.measure.name}': threshold must be finite and ≥ 0")
+        if not isinstance(self.measure, Fixture):
+            got = type(self.measure).__name__
+            raise FixtureError(f"a goal's measure must be a Fixture; got a {got}")
+        threshold = self.threshold
+        if isinstance(threshold, bool) or not isinstance(threshold, Real):
+            threshold = math.nan  # a string, None: refused below
+        if not (math.isfinite(threshold) and threshold >= 0):
+            raise FixtureError(
+                f"goal '{self.measure.name}': threshold must be finite and ≥ 0; got "
+                f"{self.threshold!r}"
+            )
 
 
 @dataclass
@@ -65,6 +75,7 @@ class Phase:
 
     def __post_init__(self):
         self.fixtures = _listed(self.fixtures, Fixture, f"phase '{self.name}': fixtures")
+        self.goals = _listed(self.goals, Goal, f"phase '{self.name}': goals")
 
 
 @dataclass
@@ -235,7 +246,8 @@ class VirtualFixtureProblem:
             V_user: Desired spatial velocity of the command frame, [ω; v] in world
                 (rad/s, m/s), shape (6,).
             period: Control period h (s).
-            phase: Index of the active phase.
+            phase: Index of the active phase, an int; one out of range holds the robot
+                (``INPUT_INVALID``: a sequencer's phase it does not have).
             relax: The user's explicit relax action: tolerances × ``safety.relax_scale``.
             input_valid: False holds the robot (stale, invalid or paused input).
 
@@ -243,9 +255,18 @@ class VirtualFixtureProblem:
             The :class:`TickResult`; ``report.dq`` is the step to command (zero on a hold).
 
         Raises:
-            FixtureError: q, V_user or the period is malformed: a caller's error, not the
-                robot's (non-finite values are not: they hold, as NON_FINITE).
+            FixtureError: q, V_user, the period or the phase is malformed (a shape, a type): a
+                caller's error, not the robot's. Non-finite values are not: they hold, as
+                ``NON_FINITE``.
         """
+        if not isinstance(phase, (int, np.integer)) or isinstance(phase, bool):
+            raise FixtureError(f"phase must be an int; got {phase!r}")
+        try:
+            V_user = np.asarray(V_user, dtype=float)
+        except (TypeError, ValueError):
+            raise FixtureError(f"V_user must be 6 numbers, [ω; v]; got {V_user!r}") from None
+        if V_user.shape != (6,):
+            raise FixtureError(f"V_user must be [ω; v], shape (6,); got {V_user.shape}")
         if not 0 <= phase < len(self.phases):
             message = f"phase {phase} is not in 0..{len(self.phases) - 1}"
             return self._Held(Status.INPUT_INVALID, message)
@@ -266,9 +287,6 @@ class VirtualFixtureProblem:
         if overrun is not None:
             return self._Held(Status.STATE_OUT_OF_RANGE, f"{overrun}: an encoder fault")
         kinematics = self._kinematics(q, phase)
-        V_user = np.asarray(V_user, dtype=float)
-        if V_user.shape != (6,):
-            raise FixtureError(f"V_user must be [ω; v], shape (6,); got {V_user.shape}")
         # Six Python floats: cheaper to test and to take norms of than a small array.
         user = V_user.tolist()
         # The sum is the fast test; finite entries whose sum overflows (1e308) are finite, and

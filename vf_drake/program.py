@@ -202,7 +202,7 @@ class FixtureProgram:
 
     Args:
         fixtures: The fixtures, in the order their rows will be passed to :meth:`Solve`. Names
-            must be unique.
+            must be unique (else a ``FixtureError``).
         joint_limits: Position and rate limits and W_q; its ``num_joints`` is n.
         solver: ``"clarabel"`` (default), ``"osqp"`` (polyhedral fixtures only), ``"scs"``,
             ``"gurobi"`` or ``"mosek"`` (if licensed).
@@ -226,7 +226,7 @@ class FixtureProgram:
         names = [f.name for f in fixtures]
         duplicates = sorted({x for x in names if names.count(x) > 1})
         if duplicates:
-            raise SolverError(f"fixture names must be unique; repeated: {duplicates}")
+            raise FixtureError(f"fixture names must be unique; repeated: {duplicates}")
         self.fixtures = list(fixtures)
         self.joint_limits = joint_limits
         self.safety = safety or SafetyLimits()
