@@ -44,6 +44,11 @@ def test_a_setting_changes_one_field_and_keeps_the_rest():
             lambda s: s.phantoms["sinus"].model,
             "package://vf_drake/phantoms/sinus_passage.sdf",
         ),
+        (  # as in a file: in a flow mapping its "?" had ended the value
+            "plant.lcm_url=udpm://239.255.76.67:7667?ttl=0",
+            lambda s: s.plant.lcm_url,
+            "udpm://239.255.76.67:7667?ttl=0",
+        ),
     ],
 )
 def test_values_are_yaml_typed_as_in_a_file(setting, read, expected):
@@ -61,6 +66,8 @@ def test_values_are_yaml_typed_as_in_a_file(setting, read, expected):
         ("bogus=1", "field 'bogus': unknown field of Scenario; valid choices: 'name',"),
         ("plant.mode=", "field 'plant.mode': expected a string; got None"),
         ("task=3", "field 'task': expected a mapping, of type '!FixtureListTask', "),
+        # The value's own position, not that of the text it is put in.
+        ("task.min_distance=[1", "the value is not valid YAML at line 1, column 3: expected"),
     ],
 )
 def test_a_bad_setting_is_a_one_line_error_naming_it(setting, message):

@@ -33,7 +33,7 @@ def ApplySetting(scenario, setting: str):
             field; the message quotes the setting and names the field.
     """
     from vf_drake.scenario import Scenario
-    from vf_drake.yaml_errors import load_typed
+    from vf_drake.yaml_errors import CheckYamlValue, load_typed
 
     name, equals, value = setting.partition("=")
     name = name.strip()
@@ -42,12 +42,14 @@ def ApplySetting(scenario, setting: str):
             f"--set {setting!r}: write FIELD=VALUE with FIELD a dotted field name "
             "(e.g. duration=2 or task.approach_time=0.01)"
         )
-    text = _Nested(scenario, name.split("."), value.strip() or "null")
+    value = value.strip() or "null"
+    CheckYamlValue(value, where=f"--set {setting!r}: the value")
+    text = _Nested(scenario, name.split("."), value)
     return load_typed(text, Scenario, where=f"--set {setting!r}", defaults=scenario)
 
 
 def _Nested(scenario, parts: list[str], value: str) -> str:
-    """``{a: {b: VALUE}}`` for the field ``a.b``, with the ``!Tag`` of every variant on the way
+    """``a:\\n  b: VALUE`` for the field ``a.b``, with the ``!Tag`` of every variant on the way
     (the task's type) so that the loader merges into the value there instead of replacing it."""
     tags = []
     node = scenario
@@ -62,10 +64,13 @@ def _Nested(scenario, parts: list[str], value: str) -> str:
         else:
             node = None  # past a leaf: the loader names the field that has no such entry
         tags.append(tag)
-    text = value
-    for part, tag in zip(reversed(parts), reversed([*tags, ""])):
-        text = f"{{{part}: {tag}{text}}}"
-    return text
+    # Block style, not {a: {b: VALUE}}: in a flow mapping a URL's "?" or "," ends the value.
+    lines = [
+        f"{'  ' * depth}{part}: {tag}".rstrip()
+        for depth, (part, tag) in enumerate(zip(parts, tags))
+    ]
+    lines.append(f"{'  ' * (len(parts) - 1)}{parts[-1]}: {value}")
+    return "\n".join(lines) + "\n"
 
 
 def _IsVariant(cls, name: str) -> bool:

@@ -64,6 +64,15 @@ def load_typed(text: str, schema, *, where: str, defaults=None):
     return loaded
 
 
+def CheckYamlValue(text: str, *, where: str) -> None:
+    """Raises ``ScenarioError("WHERE is not valid YAML at line 1, column c: ...")`` if ``text``
+    does not parse (tags allowed): its own positions, not those of a text it is put in."""
+    try:
+        yaml.load(text, Loader=_TaggedLoader)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{where} is {explain_yaml_error(e, text, None)}") from None
+
+
 def explain_yaml_error(error: Exception, text: str, schema) -> str:
     """Returns ``"field 'a.b': <what is wrong>"`` for a failed load, or the loader's message."""
     if isinstance(error, yaml.YAMLError):
