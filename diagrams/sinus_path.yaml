@@ -40,7 +40,7 @@ task: !SinusPathTask
   max_pairs: 8
   # A damped approach to d_min (each step closes at most h/τ of the gap): the dynamic robot's
   # servo lag then no longer carries the shaft into the margin — five trials, the closest
-  # 0.011 mm inside d_min, against 0.049 mm with a hard stop (approach_time: 0).
+  # 0.010 mm inside d_min, against 0.049 mm with a hard stop (approach_time: 0).
   approach_time: 0.01
   keep_clear: true
 surgeon:

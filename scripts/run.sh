@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The main job: sets up ./.venv on a fresh machine, then simulates the paper's applications and
-# prints their metrics. No browser is needed.
+# The main job: sets up ./.venv on a fresh machine, then simulates the paper's applications, the
+# trocar and the sinus passage, and prints their metrics. No browser is needed.
 #   bash scripts/run.sh                      # the paper's tasks, as shipped in diagrams/
 #   bash scripts/run.sh SCENARIO [OPTIONS]   # any scenario, with vf-drake simulate's options
 set -euo pipefail
@@ -15,7 +15,7 @@ fi
 if [ "$#" -gt 0 ]; then
   exec .venv/bin/vf-drake simulate "$@"
 fi
-for scenario in path_following virtual_rcm trocar suturing suturing_manual; do
+for scenario in path_following virtual_rcm trocar suturing suturing_manual sinus_path; do
   echo "== ${scenario}"
   .venv/bin/vf-drake simulate "${scenario}"
   echo

@@ -1,6 +1,7 @@
 """VirtualFixtureController as a System: ports, one tick, hold latch, closed loop."""
 
 import math
+import re
 import time
 
 import numpy as np
@@ -54,16 +55,18 @@ def test_ports_are_declared_and_documented(arm, line):
         "phase",
         "robot_state_fault",
     ]
-    assert set(outputs) == {
+    assert outputs == [
         "joint_state_command",
         "joint_position_command",
         "status",
         "fixture_errors",
         "goal_errors",
         "status_report",
-    }
-    for name in inputs + outputs:
-        assert f"- {name}" in VirtualFixtureController.__doc__
+    ]
+    # Documented in the order they are declared (get_output_port(0) is the first listed).
+    doc = VirtualFixtureController.__doc__
+    listed = [re.search(rf"- {name}( \(optional\))?\n", doc).start() for name in inputs + outputs]
+    assert listed == sorted(listed)
     assert c.GetOutputPort("status").size() == len(STATUS_FIELDS)
     assert c.GetOutputPort("fixture_errors").size() == 1
     assert c.fixture_names() == ["line"]

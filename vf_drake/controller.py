@@ -44,8 +44,8 @@ class VirtualFixtureController(LeafSystem):
         - phase (optional)
         - robot_state_fault (optional)
         output_ports:
-        - joint_position_command
         - joint_state_command
+        - joint_position_command
         - status
         - fixture_errors
         - goal_errors

@@ -248,8 +248,10 @@ class SurgeonConfig:
     is reported at 50–200 µm RMS, commonly in 8–12 Hz (MacLachlan et al., 2014).
 
     Attributes:
-        speed: The intended tool speed (m/s).
-        angular_speed: The intended angular speed (rad/s).
+        speed: The intended tool speed (m/s) where the task leaves it to the surgeon: the
+            suturing substeps' (the other tasks' intents set their own: ``push_speed``,
+            ``sweep_period``, ``velocity``).
+        angular_speed: The intended angular speed (rad/s), likewise (suturing's bite).
         tremor_amplitude: RMS tremor displacement per axis (m).
         tremor_angular_amplitude: RMS tremor rotation per axis (rad).
         tremor_band_hz: The tremor band [low, high] (Hz).
@@ -257,7 +259,8 @@ class SurgeonConfig:
         drift_time_constant: Correlation time of the drift (s).
         aim_error: RMS of the constant error in the intended direction (rad); the surgeon
             aims this far off, differently in each trial.
-        wobble: Amplitude of the lateral wobble as a fraction of ``speed``.
+        wobble: Amplitude of the lateral wobble, a fraction of the intent's speed at each
+            instant, across the motion and the tool axis.
         wobble_hz: Frequency of the lateral wobble (Hz).
     """
 

@@ -79,10 +79,10 @@ class ForceSensorReading(LeafSystem):
         name: ForceSensorReading
         input_ports:
         - wrench (simulated)
-        - noise (simulated)
         - reading (lcm)
         - reading_valid (lcm)
         - robot_state
+        - noise (simulated)
         output_ports:
         - measured_wrench
         - desired_twist
