@@ -8,7 +8,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vf_drake.cli import DIAGRAMS_DIR
-from vf_drake.robot_systems import AddServoFeedforward, KinematicRobot
+from vf_drake.diagram import BuildSimulation
+from vf_drake.robot_systems import AddServoFeedforward, KinematicRobot, WarnIfNoiseDrifts
 from vf_drake.scenario import LoadScenario
 from vf_drake.scene import AddScene
 
@@ -70,3 +71,16 @@ def test_the_feedforward_cancels_gravity_and_damping(scenario, gravity):
     assert np.any(_damping(plant) > 0)  # the damping term is exercised
     if gravity:
         assert np.linalg.norm(plant.CalcGravityGeneralizedForces(context)) > 0.1
+
+
+def test_encoder_noise_that_fixtures_would_drift_with_is_warned_of(caplog):
+    """Stepping from noisy readings puts their noise in every command: on the kinematic serial
+    arm, 1e-4 rad had walked the trocar's port 2.3 mm out of its 0.1 mm, every tick OK."""
+    scenario = LoadScenario(DIAGRAMS_DIR / "trocar.yaml", settings=["plant.mode=kinematic"])
+    sim = BuildSimulation(scenario)
+    problem, q0, h = sim.controller.problem, sim.model.q0, scenario.control_period
+    said = WarnIfNoiseDrifts(problem, q0, 1e-4, h)
+    assert len(said) == 1 and said[0].startswith("noise.encoder: 0.0001 on the readings moves")
+    assert "fixture 'port''s frame about 0.1" in said[0] and "plant.step_from: command" in said[0]
+    assert said[0] in caplog.text
+    assert WarnIfNoiseDrifts(problem, q0, 1e-5, h) == []  # 1e-5 stays within the tolerance

@@ -108,3 +108,46 @@ def AddEncoderNoise(builder, state_port, num_positions: int, std: float, period:
     builder.Connect(gain.get_output_port(), adder.get_input_port(0))
     builder.Connect(state_port, adder.get_input_port(1))
     return adder.get_output_port(), source
+
+
+def WarnIfNoiseDrifts(problem, q0, std: float, period: float) -> list[str]:
+    """Logs a warning for each fixture that encoder noise of ``std`` would walk out of its
+    tolerance when each step starts from the noisy reading (``step_from: measured``).
+
+    The reading's noise then enters every command, and a fixture corrects at most
+    ``correction_speed`` × h a tick: a random walk held back by that drift settles about
+    σ² / (2 correction_speed h) outside, σ the frame's noise per tick (std × the frame's
+    Jacobian's Frobenius norm at q0, rad or m). A trocar's port had drifted 2.3 mm out of its
+    0.1 mm on a stiff robot with 1e-4 rad noise.
+
+    Returns:
+        The warnings logged (for a caller to show or test).
+    """
+    import logging
+
+    log = logging.getLogger("vf_drake")
+    said = []
+    for fixture in problem.fixtures:
+        correction = fixture.correction_speed * period
+        if fixture.tolerance <= 0 or correction <= 0 or fixture.recovery != "approach":
+            continue
+        try:
+            J = problem.FrameKinematics(q0, fixture.frame.name).J_WF
+        except KeyError:  # a frame the problem does not evaluate (a keep-clear pair's)
+            continue
+        rows = J[:3] if fixture.acts_on == "rotation" else J[3:]
+        sigma = std * float(np.linalg.norm(rows))
+        drift = sigma**2 / (2.0 * correction)
+        if drift <= fixture.tolerance:
+            continue
+        scale, unit = fixture.error_unit
+        said.append(
+            f"noise.encoder: {std:g} on the readings moves fixture '{fixture.name}''s frame "
+            f"about {sigma * scale:.3g} {unit} a tick, and each step starts from the reading "
+            f"(plant.step_from: measured), so that noise enters every command; correcting at "
+            f"most {correction * scale:.3g} {unit} a tick, the fixture can drift of the order "
+            f"of {drift * scale:.3g} {unit} outside its {fixture.tolerance * scale:.3g} {unit} "
+            "tolerance (plant.step_from: command steps from the command instead)"
+        )
+        log.warning("%s", said[-1])
+    return said
