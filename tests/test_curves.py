@@ -175,3 +175,6 @@ def test_a_path_too_long_or_cut_too_fine_is_refused_before_it_is_built():
         PathCurve(np.c_[np.linspace(0, 20, 50), np.zeros(50), np.zeros(50)])
     with pytest.raises(FixtureError, match=r"cuts the 0.05 m path into 50000001 samples, more "):
         polyline_samples([[0, 0], [0.05, 0]], 1e-9)
+    # A subnormal spacing: the count overflows an int (an OverflowError had come out).
+    with pytest.raises(FixtureError, match=r"into infinitely many samples, more than"):
+        polyline_samples([[0, 0], [0.05, 0]], 5e-324)

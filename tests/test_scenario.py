@@ -110,6 +110,19 @@ BAD_FILES = [
         "field 'safety.max_input_speed': must be a finite number > 0",
     ),
     ("noise: {encoder: 1.0}\n", "field 'noise.encoder': must be ≤ 0.01; got 1.0"),
+    # Divisors: a subnormal value overflowed (a traceback, or a full-scale joystick).
+    (
+        "surgeon: {drift_time_constant: 1.0e-309}\n",
+        "field 'surgeon.drift_time_constant': must be ≥ 0.001; got 1e-309",
+    ),
+    (
+        "input: {master: {scale: 1.0e-309}}\n",
+        "field 'input.master.scale': must be ≥ 1e-06; got 1e-309",
+    ),
+    (
+        "input: {joystick: {stick_angle_travel: 5.0e-324}}\n",
+        "field 'input.joystick.stick_angle_travel': must be ≥ 1e-06; got 5e-324",
+    ),
     ("solver: cplex\n", "field 'solver': must be 'clarabel', 'osqp', 'scs', 'gurobi' or 'mosek'"),
     ("name: !!python/object/apply:os.system ['touch /tmp/vf_drake_pwned']\n", "scenario.yaml: "),
 ]

@@ -94,11 +94,15 @@ def polyline_samples(vertices, spacing: float) -> tuple[np.ndarray, np.ndarray]:
         i = int(np.argmax(lengths < 1e-9))
         raise FixtureError(f"vertices {i} and {i + 1} coincide")
     _check_length(float(lengths.sum()))
-    parts = [math.ceil(length / spacing - 1e-9) for length in lengths.tolist()]
-    if 1 + sum(parts) > MAX_PATH_SAMPLES:
+    counts = [length / spacing for length in lengths.tolist()]
+    # A subnormal spacing makes the count infinite, which no int holds.
+    parts = [math.ceil(c - 1e-9) for c in counts] if math.isfinite(sum(counts)) else None
+    total = 1 + sum(parts) if parts is not None else math.inf
+    if total > MAX_PATH_SAMPLES:
         raise FixtureError(
             f"a sample spacing of {spacing:g} m cuts the {lengths.sum():.4g} m path into "
-            f"{1 + sum(parts)} samples, more than {MAX_PATH_SAMPLES}"
+            f"{total if parts is not None else 'infinitely many'} samples, more than "
+            f"{MAX_PATH_SAMPLES}"
         )
     samples = [V[0]]
     indices = [0]

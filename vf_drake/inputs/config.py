@@ -108,8 +108,8 @@ class JoystickConfig:
         relax_button: Gamepad button held for the explicit "relax constraints" action.
         poll_period: How often the gamepad is read (s).
         stick_travel: In simulation, the hand displacement at full deflection (m): the
-            surgeon's tremor moves the stick by tremor / stick_travel.
-        stick_angle_travel: Likewise for the rotational axes (rad).
+            surgeon's tremor moves the stick by tremor / stick_travel; ≥ 1e-6.
+        stick_angle_travel: Likewise for the rotational axes (rad); ≥ 1e-6.
     """
 
     driven_by: str = "surgeon"
@@ -133,8 +133,8 @@ class MasterConfig:
     Attributes:
         source: ``"simulated"`` (a second device in the diagram, driven by the surgeon) or
             ``"lcm"`` (poses from LCM messages, so that a real master can connect).
-        scale: Slave motion per unit of master motion (motion scaling, e.g. 0.2 = 5:1).
-        angular_scale: Slave rotation per unit of master rotation.
+        scale: Slave motion per unit of master motion (motion scaling, e.g. 0.2 = 5:1); ≥ 1e-6.
+        angular_scale: Slave rotation per unit of master rotation; ≥ 1e-6.
         world_from_master_rpy: Roll, pitch, yaw (rad) of the master's base frame in the
             world: master increments are re-expressed by it (e.g. to align with the camera).
         lcm_url: The LCM URL; empty for Drake's default (UDP multicast, what a real master's
@@ -203,10 +203,11 @@ class InputConfig:
         for name in (
             "max_speed",
             "max_angular_speed",
-            "stick_travel",
-            "stick_angle_travel",
         ):
             positive(fail, f"input.joystick.{name}", getattr(j, name))
+        # The hand's motion is divided by them: a subnormal one overflowed to full deflection.
+        for name in ("stick_travel", "stick_angle_travel"):
+            positive(fail, f"input.joystick.{name}", getattr(j, name), least=1e-6)
         if not 0 <= j.dead_zone < 1:
             fail("input.joystick.dead_zone", f"must be in [0, 1); got {j.dead_zone}")
         if len(j.axes) != 3 or not all(isinstance(a, int) and a >= 0 for a in j.axes):
@@ -230,8 +231,9 @@ class InputConfig:
                 "input.master.source",
                 f"must be {format_choices(MASTER_SOURCES)}; got {m.source!r}",
             )
-        for name in ("scale", "angular_scale", "timeout"):
-            positive(fail, f"input.master.{name}", getattr(m, name))
+        for name in ("scale", "angular_scale"):  # the hand's motion is divided by them
+            positive(fail, f"input.master.{name}", getattr(m, name), least=1e-6)
+        positive(fail, "input.master.timeout", m.timeout)
         vector(fail, "input.master.world_from_master_rpy", m.world_from_master_rpy)
         lcm_url(fail, "input.master.lcm_url", m.lcm_url)
         if not m.channel:
@@ -256,7 +258,7 @@ class SurgeonConfig:
         tremor_angular_amplitude: RMS tremor rotation per axis (rad).
         tremor_band_hz: The tremor band [low, high] (Hz).
         drift_speed: RMS speed of the slow random drift of the hand (m/s).
-        drift_time_constant: Correlation time of the drift (s).
+        drift_time_constant: Correlation time of the drift (s), ≥ 1 ms.
         aim_error: RMS of the constant error in the intended direction (rad); the surgeon
             aims this far off, differently in each trial.
         wobble: Amplitude of the lateral wobble, a fraction of the intent's speed at each
@@ -279,7 +281,8 @@ class SurgeonConfig:
         """Calls ``fail(field, message)`` on the first bad value."""
         positive(fail, "surgeon.speed", self.speed, upper=0.1)
         positive(fail, "surgeon.angular_speed", self.angular_speed, upper=2.0)
-        positive(fail, "surgeon.drift_time_constant", self.drift_time_constant)
+        # 1/τ sets the drift's band: a subnormal τ overflowed it.
+        positive(fail, "surgeon.drift_time_constant", self.drift_time_constant, least=1e-3)
         positive(fail, "surgeon.wobble_hz", self.wobble_hz)
         for name in (
             "tremor_amplitude",
