@@ -54,6 +54,7 @@ def test_ports_are_declared_and_documented(arm, line):
         "relax",
         "phase",
         "robot_state_fault",
+        "user_input_fault",
     ]
     assert outputs == [
         "joint_state_command",

@@ -70,16 +70,15 @@ class Harness:
             return self.simulation
 
         def add_input_source(builder, *args, **kwargs):
-            user, valid, relax = add_input(builder, *args, **kwargs)
+            inputs = add_input(builder, *args, **kwargs)
             if self._input_fault is None:
-                return user, valid, relax
+                return inputs
             fault = builder.AddNamedSystem("input_fault", self._input_fault())
-            builder.Connect(user, fault.GetInputPort("user_input"))
-            builder.Connect(valid, fault.GetInputPort("user_input_valid"))
-            return (
-                fault.GetOutputPort("user_input"),
-                fault.GetOutputPort("user_input_valid"),
-                relax,
+            builder.Connect(inputs.user_input, fault.GetInputPort("user_input"))
+            builder.Connect(inputs.user_input_valid, fault.GetInputPort("user_input_valid"))
+            return inputs._replace(
+                user_input=fault.GetOutputPort("user_input"),
+                user_input_valid=fault.GetOutputPort("user_input_valid"),
             )
 
         def add_encoder_noise(builder, robot_state, n, sigma, period):

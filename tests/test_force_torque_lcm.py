@@ -87,6 +87,12 @@ class SensorRig:
         context = controller.GetMyContextFromRoot(self.simulator.get_context())
         return Status(int(controller.GetOutputPort("status").Eval(context)[0]))
 
+    def message(self) -> str:
+        """The last tick's report's message."""
+        controller = self.sim.controller
+        context = controller.GetMyContextFromRoot(self.simulator.get_context())
+        return controller.GetOutputPort("status_report").Eval(context).message
+
     def tip(self):
         context = self.plant.CreateDefaultContext()
         self.plant.SetPositions(context, self.q())
@@ -98,10 +104,13 @@ def test_the_tool_follows_a_real_sensor_and_holds_when_it_falls_silent():
     q0, tip0 = rig.q(), rig.tip()
     rig.run(0.02)  # nothing on the channel yet
     assert rig.status() == Status.INPUT_INVALID
+    invalid = "the user input is invalid or stale: "
+    assert rig.message() == invalid + "no fresh F/T reading (missing or stale)"
     np.testing.assert_array_equal(rig.q(), q0)
 
     rig.run(0.05, f_W=np.zeros(3))  # the hand off the handle: 50 ms of readings are the tare
     assert rig.status() == Status.INPUT_INVALID
+    assert rig.message().startswith(invalid + "the F/T sensor is taring (")
     rig.run(0.1, f_W=np.zeros(3))
     assert rig.status() == Status.OK
     assert np.linalg.norm(rig.tip() - tip0) < 1e-9  # tared: the handle's weight is no push
@@ -126,17 +135,24 @@ def test_the_tool_follows_a_real_sensor_and_holds_when_it_falls_silent():
 
 
 @pytest.mark.parametrize(
-    "bad",
-    [np.r_[np.nan, np.zeros(5)], np.r_[np.zeros(3), 100.0, 0.0, 0.0]],
+    "bad, why",
+    [
+        (np.r_[np.nan, np.zeros(5)], "the F/T reading is not finite (tx nan)"),
+        (
+            np.r_[np.zeros(3), 100.0, 0.0, 0.0],
+            "the F/T reading is beyond the sensor's range (fx 100 N, range ±",
+        ),
+    ],
     ids=["nan", "force_over_range"],
 )
-def test_a_bad_reading_holds_the_robot(bad):
+def test_a_bad_reading_holds_the_robot_and_says_why(bad, why):
     rig = SensorRig()
     rig.run(0.05, f_W=np.zeros(3))
     rig.run(0.3, f_W=np.array([0.0, 0.5, 0.0]))
     assert rig.status() == Status.OK
     rig.run(0.302, reading=lambda t: bad)
     assert rig.status() == Status.INPUT_INVALID
+    assert rig.message().startswith(f"the user input is invalid or stale: {why}"), rig.message()
     held = rig.q()
     rig.run(0.35, reading=lambda t: bad)
     np.testing.assert_array_equal(rig.q(), held)

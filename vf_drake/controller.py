@@ -43,6 +43,7 @@ class VirtualFixtureController(LeafSystem):
         - relax (optional)
         - phase (optional)
         - robot_state_fault (optional)
+        - user_input_fault (optional)
         output_ports:
         - joint_state_command
         - joint_position_command
@@ -66,6 +67,10 @@ class VirtualFixtureController(LeafSystem):
             (e.g. :class:`~vf_drake.robot_lcm.LcmRobotStateReceiver`'s ``fault``: a joint
             missing, the state stale and for how long). A hold on a non-finite reading
             (``NON_FINITE``) reports it. Unconnected, the report names no cause.
+        user_input_fault: Abstract str; why ``user_input_valid`` is below 0.5, from the input
+            source (e.g. :class:`~vf_drake.inputs.force_sensor.ForceSensor`'s: the F/T sensor
+            taring, its reading stale or saturated and on which axis). A hold on invalid input
+            (``INPUT_INVALID``) reports it. Unconnected, the report names no cause.
 
     Output ports (all from state and time, updated once per period — no direct feedthrough):
         joint_position_command: q_cmd (rad, m), size n: the tick's target q + Δq, or the held
@@ -184,6 +189,9 @@ class VirtualFixtureController(LeafSystem):
         self._fault_port = self.DeclareAbstractInputPort(
             "robot_state_fault", AbstractValue.Make("")
         )
+        self._input_fault_port = self.DeclareAbstractInputPort(
+            "user_input_fault", AbstractValue.Make("")
+        )
 
         # command: [q_start; Δq] — the step of this period starts at q_start.
         self._command_state = self.DeclareDiscreteState(2 * n)
@@ -299,7 +307,9 @@ class VirtualFixtureController(LeafSystem):
         if jump is not None:
             report = jump
         elif report.status is Status.NON_FINITE and not math.isfinite(float(q.sum())):
-            report = self._Unreadable(context, report)
+            report = _Explained(report, self._fault_port, context)
+        elif report.status is Status.INPUT_INVALID and not valid:
+            report = _Explained(report, self._input_fault_port, context)
         elif (late or overdue) and report.status != Status.NON_FINITE:
             # The step's linearisation and rate limits assume one period since the last tick.
             # (An unreadable state says more than lateness: it keeps its own reason.)
@@ -345,14 +355,6 @@ class VirtualFixtureController(LeafSystem):
         status[4] = float(report.solver_called)
         status[5] = float(report.bound_active)
         status[2] = (time.perf_counter() - start) * 1e6
-
-    def _Unreadable(self, context, report: TickReport) -> TickReport:
-        """A NON_FINITE hold's report on an unreadable state, naming why if its source says."""
-        fault = self._fault_port.Eval(context) if self._fault_port.HasValue(context) else ""
-        if not fault:
-            return report
-        message = f"the measured joint positions are not finite: {fault}"
-        return dataclasses.replace(report, message=message)
 
     def _phase(self, context) -> int:
         """The active phase: 0 if the port is unconnected, −1 (a hold) if it is not finite."""
@@ -480,6 +482,15 @@ class VirtualFixtureController(LeafSystem):
         """The first report of each status other than OK in ``context``'s run so far, in the
         order they came: ``[{"reason", "t" (s), "fixtures", "message"}]`` — why it held."""
         return context.get_abstract_state(self._first_reports_state).get_value().AsDicts()
+
+
+def _Explained(report: TickReport, fault_port, context) -> TickReport:
+    """A hold's report with the cause its input's source gives on ``fault_port`` (a str; none
+    if the port is unconnected or empty) after its message."""
+    fault = fault_port.Eval(context) if fault_port.HasValue(context) else ""
+    if not fault:
+        return report
+    return dataclasses.replace(report, message=f"{report.message}: {fault}")
 
 
 def _flag(port, context, *, default: bool) -> bool:

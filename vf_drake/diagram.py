@@ -182,13 +182,15 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
     )
     builder.Connect(robot_state, surgeon.GetInputPort("robot_state"))
     source = input_source or scenario.input.source
-    user_input, valid, relax = AddInputSource(
+    inputs = AddInputSource(
         builder, source, scenario, surgeon, plant, task, robot_state, meshcat=meshcat, seed=seed
     )
+    user_input = inputs.user_input
     builder.Connect(user_input, controller.GetInputPort("user_input"))
-    builder.Connect(valid, controller.GetInputPort("user_input_valid"))
-    if relax is not None:
-        builder.Connect(relax, controller.GetInputPort("relax"))
+    builder.Connect(inputs.user_input_valid, controller.GetInputPort("user_input_valid"))
+    for name in ("relax", "user_input_fault"):  # the ports a source may not have
+        if getattr(inputs, name) is not None:
+            builder.Connect(getattr(inputs, name), controller.GetInputPort(name))
 
     if len(phases) > 1:
         sequencer = builder.AddNamedSystem("sequencer", Sequencer(phases, period=h))
@@ -208,7 +210,7 @@ def BuildSimulation(scenario, *, meshcat=None, seed=None, input_source="") -> Si
         "fixture_errors": controller.GetOutputPort("fixture_errors"),
         "goal_errors": controller.GetOutputPort("goal_errors"),
         "user_input": user_input,
-        "input_valid": valid,
+        "input_valid": inputs.user_input_valid,
         "phase": phase,
         "twist": surgeon.GetOutputPort("twist"),
         "intent": surgeon.GetOutputPort("intent"),

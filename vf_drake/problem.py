@@ -280,8 +280,7 @@ class VirtualFixtureProblem:
         if not math.isfinite(float(q.sum())):
             return self._Held(
                 Status.NON_FINITE,
-                "the measured joint positions are not finite (over LCM: a robot state "
-                "missing, stale or malformed)",
+                "the measured joint positions are not finite",
             )
         overrun = self.joint_limits.overrun(q, self.safety.max_limit_overrun)
         if overrun is not None:

@@ -87,6 +87,7 @@ class ForceSensorReading(LeafSystem):
         - measured_wrench
         - desired_twist
         - valid
+        - fault
 
     Input ports, with a simulated sensor (``config.source`` ``"simulated"``):
         wrench: The wrench applied at the sensor origin, [τ; f] in world axes (N·m, N), size 6.
@@ -108,6 +109,9 @@ class ForceSensorReading(LeafSystem):
             (rad/s, m/s), size 6; zero while the reading is invalid.
         valid: 1 while the sensor is tared and its reading fresh, finite and within the
             sensor's range, else 0; size 1.
+        fault: Why ``valid`` is 0 (abstract str), or "": taring (how far), the reading stale,
+            not finite or beyond the range (which axis, by how much), or the robot state not
+            finite.
 
     The tare is the reading with the hand off the handle: a simulated sensor's at t = 0 (bias
     plus that sample's noise), latched by an initialization event; a real sensor's mean over
@@ -170,6 +174,12 @@ class ForceSensorReading(LeafSystem):
             "desired_twist", 6, self._CalcTwist, {self._measurement.ticket()}
         )
         self.DeclareVectorOutputPort("valid", 1, self._CalcValid, {self._measurement.ticket()})
+        self.DeclareAbstractOutputPort(
+            "fault",
+            lambda: AbstractValue.Make(""),
+            lambda context, output: output.set_value(self._measurement.Eval(context).fault),
+            {self._measurement.ticket()},
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._Tare)
         if self._real:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Tare)
@@ -186,8 +196,8 @@ class ForceSensorReading(LeafSystem):
         if not self._tare_enabled:
             tare[:] = 0.0
         elif self._real:
-            compensated, _, good = self._compensated(context)
-            if not good:
+            compensated, _, fault = self._compensated(context)
+            if fault:
                 return  # no good reading yet: try again next period
             total, low, high = tare[7:13], tare[13:19], tare[19:25]
             if tare[25] == 0.0 or np.any(
@@ -206,8 +216,8 @@ class ForceSensorReading(LeafSystem):
         tare[6] = 1.0
 
     def _compensated(self, context):
-        """(the reading less the payload's weight in sensor axes, R_WS, whether the raw reading
-        is good: fresh, finite and within range) at the context's state."""
+        """(the reading less the payload's weight in sensor axes, R_WS, why the raw reading is
+        not good, "" if it is: fresh, finite and within range) at the context's state."""
         # A non-finite robot state (stale over LCM) makes the reading bad: the weight and the
         # axes would be the last good state's.
         state_ok = SetFinitePositions(
@@ -225,21 +235,26 @@ class ForceSensorReading(LeafSystem):
                 raw += weight  # the simulated handle weighs on the sensor too
             raw += self._bias + self._sigma * self._noise.Eval(context)
             fresh = True
-        good = bool(
-            state_ok and fresh and np.all(np.isfinite(raw)) and np.all(np.abs(raw) <= self._range)
-        )
+        fault = "" if state_ok else "the robot state is not finite (the sensor's pose is unknown)"
+        if not fault and not fresh:
+            fault = "no fresh F/T reading (missing or stale)"
+        elif not fault and not np.all(np.abs(raw) <= self._range):  # NaN fails it too
+            fault = _RangeFault(raw, self._range)
         if weight is not None:
             raw -= weight
-        return raw, R_WS, good
+        return raw, R_WS, fault
 
     def _CalcMeasurement(self, context, value: AbstractValue):
-        compensated, R_WS, good = self._compensated(context)
+        compensated, R_WS, fault = self._compensated(context)
         tare = context.get_discrete_state(self._tare).value()
+        if not fault and tare[6] != 1.0:
+            fault = (
+                f"the F/T sensor is taring ({tare[25]:.0f} of {self._tare_samples} still "
+                "readings: hands off the handle)"
+            )
         p_WS = self._sensor.X_WF(self._plant_context).translation()
         p_WC = self._command.X_WF(self._plant_context).translation()
-        value.set_value(
-            _Measurement(compensated - tare[:6], R_WS, p_WC - p_WS, good and tare[6] == 1.0)
-        )
+        value.set_value(_Measurement(compensated - tare[:6], R_WS, p_WC - p_WS, not fault, fault))
 
     def _CalcMeasured(self, context, output: BasicVector):
         output.SetFromVector(self._measurement.Eval(context).wrench_S)
@@ -248,7 +263,7 @@ class ForceSensorReading(LeafSystem):
         output.SetFromVector([1.0 if self._measurement.Eval(context).valid else 0.0])
 
     def _CalcTwist(self, context, output: BasicVector):
-        measured, R_WS, p_SC_W, valid = self._measurement.Eval(context)
+        measured, R_WS, p_SC_W, valid, _ = self._measurement.Eval(context)
         if not valid:
             # Zero, not NaN: the filter downstream must stay finite through a dropout.
             output.SetFromVector(np.zeros(6))
@@ -269,12 +284,31 @@ class _Measurement(NamedTuple):
         R_WS: The sensor's orientation in world, shape (3, 3).
         p_SC_W: From the sensor's origin to the command frame's, in world (m), shape (3,).
         valid: Tared, and the raw reading fresh, finite and within range.
+        fault: Why it is not valid ("" if it is).
     """
 
     wrench_S: np.ndarray
     R_WS: np.ndarray
     p_SC_W: np.ndarray
     valid: bool
+    fault: str
+
+
+#: The F/T reading's axes, in its [τ; f] order, and their units.
+_AXES = (("tx", "N·m"), ("ty", "N·m"), ("tz", "N·m"), ("fx", "N"), ("fy", "N"), ("fz", "N"))
+
+
+def _RangeFault(raw: np.ndarray, limit: np.ndarray) -> str:
+    """Why a raw reading is not finite or beyond the sensor's range, naming the first axis."""
+    if not np.all(np.isfinite(raw)):
+        i = int(np.flatnonzero(~np.isfinite(raw))[0])
+        return f"the F/T reading is not finite ({_AXES[i][0]} {raw[i]})"
+    i = int(np.argmax(np.abs(raw) / limit))
+    name, unit = _AXES[i]
+    return (
+        f"the F/T reading is beyond the sensor's range ({name} {raw[i]:.4g} {unit}, range "
+        f"±{limit[i]:g} {unit})"
+    )
 
 
 class ForceSensor(Diagram):
@@ -292,6 +326,7 @@ class ForceSensor(Diagram):
         - user_input
         - user_input_valid
         - measured_wrench
+        - user_input_fault
 
     Input ports, with a simulated sensor (``config.source`` ``"simulated"``):
         wrench: The wrench the hand applies at the sensor frame's origin, [τ; f] in world axes
@@ -313,6 +348,8 @@ AddLcmForceTorque` connects them):
             range, else 0 (the robot holds), size 1.
         measured_wrench: The hand's wrench as read, [τ; f] in sensor axes, less the payload's
             weight and the tare (N·m, N), size 6.
+        user_input_fault: Why ``user_input_valid`` is 0 (abstract str), or "": for the
+            controller's ``user_input_fault``, which names it in the hold's report.
 
     The sensor samples, and the filter runs, once per ``period`` (``config.sample_period`` in
     a scenario), whatever the control period.
@@ -353,6 +390,7 @@ AddLcmForceTorque` connects them):
         builder.ExportOutput(tremor_filter.get_output_port(), "user_input")
         builder.ExportOutput(reading.GetOutputPort("valid"), "user_input_valid")
         builder.ExportOutput(reading.GetOutputPort("measured_wrench"), "measured_wrench")
+        builder.ExportOutput(reading.GetOutputPort("fault"), "user_input_fault")
         builder.BuildInto(self)
 
 

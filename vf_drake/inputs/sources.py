@@ -19,6 +19,8 @@ master     moves a motion-scaled master (``surgeon_hand`` → ``master_device`` 
 =========  ================================================================================
 """
 
+from typing import NamedTuple
+
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.primitives import ConstantVectorSource
 
@@ -33,8 +35,17 @@ from vf_drake.kinematics import TaskFrame
 from vf_drake.lcm_bus import OpenLcm
 
 
+class InputPorts(NamedTuple):
+    """An input source's output ports, for the controller's inputs of the same names."""
+
+    user_input: object
+    user_input_valid: object
+    relax: object = None  # a joystick's relax button; None for the other sources
+    user_input_fault: object = None  # why the input is invalid (a str); None if not said
+
+
 def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state, *, meshcat, seed):
-    """Adds the input source; returns its (user_input, user_input_valid, relax or None) ports.
+    """Adds the input source; returns its :class:`InputPorts`.
 
     Args:
         source: ``"script"``, ``"force"``, ``"joystick"`` or ``"master"``.
@@ -61,7 +72,7 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
     if source == "script":
         # The surgeon's hand motion goes straight to the controller: an ideal input device.
         valid = builder.AddNamedSystem("input", ConstantVectorSource([1.0]))
-        return surgeon.GetOutputPort("twist"), valid.get_output_port(), None
+        return InputPorts(surgeon.GetOutputPort("twist"), valid.get_output_port())
 
     if source == "force":
         f = config.force
@@ -81,11 +92,7 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
                 period=f.sample_period,
                 timeout=f.timeout,
             )
-            return (
-                sensor.GetOutputPort("user_input"),
-                sensor.GetOutputPort("user_input_valid"),
-                None,
-            )
+            return _SensorPorts(sensor)
         hand = builder.AddNamedSystem(
             "surgeon_hand",
             HandOnHandle(
@@ -99,7 +106,7 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
         builder.Connect(surgeon.GetOutputPort("twist"), hand.GetInputPort("twist"))
         builder.Connect(robot_state, hand.GetInputPort("robot_state"))
         builder.Connect(hand.GetOutputPort("wrench"), sensor.GetInputPort("wrench"))
-        return sensor.GetOutputPort("user_input"), sensor.GetOutputPort("user_input_valid"), None
+        return _SensorPorts(sensor)
 
     if source == "joystick":
         j = config.joystick
@@ -123,7 +130,7 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
             for port in ("twist", "tremor_rate", "tremor"):
                 builder.Connect(surgeon.GetOutputPort(port), hand.GetInputPort(port))
             builder.Connect(hand.GetOutputPort("deflection"), joystick.GetInputPort("deflection"))
-        return (
+        return InputPorts(
             joystick.GetOutputPort("user_input"),
             joystick.GetOutputPort("user_input_valid"),
             joystick.GetOutputPort("relax"),
@@ -143,4 +150,12 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
             builder.Connect(surgeon.GetOutputPort(port), hand.GetInputPort(port))
         builder.Connect(hand.GetOutputPort("master_twist"), device.GetInputPort("master_twist"))
         builder.Connect(device.GetOutputPort("master_pose"), master.GetInputPort("master_pose"))
-    return master.GetOutputPort("user_input"), master.GetOutputPort("user_input_valid"), None
+    return InputPorts(master.GetOutputPort("user_input"), master.GetOutputPort("user_input_valid"))
+
+
+def _SensorPorts(sensor) -> InputPorts:
+    return InputPorts(
+        sensor.GetOutputPort("user_input"),
+        sensor.GetOutputPort("user_input_valid"),
+        user_input_fault=sensor.GetOutputPort("user_input_fault"),
+    )
