@@ -1,5 +1,6 @@
 """MasterRobot: pose increments with scaling and clutch, from a trajectory and from LCM (memq)."""
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -38,6 +39,10 @@ def outputs(master, context):
         master.GetOutputPort("user_input").Eval(context).copy(),
         master.GetOutputPort("user_input_valid").Eval(context)[0],
     )
+
+
+def fault(master, context) -> str:
+    return master.GetOutputPort("user_input_fault").Eval(context)
 
 
 def trajectory_master(config, clutch=None):
@@ -90,6 +95,7 @@ def test_clutch_released_holds_and_reengaging_does_not_jump():
     simulator.AdvanceTo(0.5)
     user, valid = outputs(master, context)
     assert valid == 0.0
+    assert fault(master, context) == "no master pose yet (the master's clutch is released)"
     np.testing.assert_array_equal(user, 0.0)
     # Engage: the first sample only re-anchors; the master moved 10 mm while released.
     clutch.get_mutable_source_value(clutch.GetMyMutableContextFromRoot(root)).SetFromVector([1.0])
@@ -153,6 +159,9 @@ class LcmRig:
 def test_lcm_messages_drive_the_slave():
     rig = LcmRig()
     assert outputs(rig.master, rig.context)[1] == 0.0  # nothing received yet
+    assert fault(rig.master, rig.context) == (
+        "no master pose yet (no master message, or one of the wrong layout)"
+    )
     user, valid = rig.run(0.5)
     assert valid == 1.0
     # Messages every 10 ms: the increment over the message interval, held between messages.
@@ -166,6 +175,9 @@ def test_lcm_stale_input_is_invalid_and_resumes_without_a_jump():
     assert valid == 1.0
     user, valid = rig.run(0.5, publish=False)
     assert valid == 0.0
+    # The hold's report will say for how long (the last message came at 0.3 s).
+    said = fault(rig.master, rig.context)
+    assert re.fullmatch(r"no new master pose for 2\d\d ms \(timeout 50 ms\)", said), said
     np.testing.assert_array_equal(user, 0.0)
     # The master moved on while the link was down; the first message back re-anchors.
     rig.publish(0.5)  # 0.2 s of master motion since the last message

@@ -81,6 +81,7 @@ class MasterRobot(LeafSystem):
         output_ports:
         - user_input
         - user_input_valid
+        - user_input_fault
 
     Input ports:
         master_pose: The master handle's pose in its base frame B, [qw, qx, qy, qz, x, y, z]
@@ -97,6 +98,9 @@ class MasterRobot(LeafSystem):
             ``scale`` · R_WB Δp / Δt.
         user_input_valid: 1 while the pose is valid, the clutch engaged and the last sample
             at most ``timeout`` old; else 0 (the robot holds); size 1.
+        user_input_fault: Why ``user_input_valid`` is 0 (abstract str), or "": the pose not
+            valid, the clutch released, or no new sample for how long; for the controller's
+            ``user_input_fault``, which names it in the hold's report.
 
     Args:
         config: A :class:`~vf_drake.inputs.config.MasterConfig` (scale, angular_scale,
@@ -119,6 +123,9 @@ class MasterRobot(LeafSystem):
         self._state = self.DeclareDiscreteState(initial)
         self.DeclareVectorOutputPort("user_input", 6, self._CalcUserInput, {self.xd_ticket()})
         self.DeclareVectorOutputPort("user_input_valid", 1, self._CalcValid, {self.xd_ticket()})
+        self.DeclareAbstractOutputPort(
+            "user_input_fault", lambda: AbstractValue.Make(""), self._CalcFault
+        )
         # At start the master anchors on its first pose, so the first tick is already valid.
         self.DeclareInitializationDiscreteUpdateEvent(self._Update)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._Update)
@@ -135,12 +142,7 @@ class MasterRobot(LeafSystem):
         timed = self._time.HasValue(context)
         sample_time = self._time.Eval(context)[0] if timed else now
         X_BM = PoseFromVector(self._pose.Eval(context))
-        usable = (
-            X_BM is not None
-            and math.isfinite(sample_time)
-            and self._flag(self._valid, context, True)
-            and self._flag(self._clutch, context, self.config.clutch)
-        )
+        usable = not self._Unusable(context, X_BM, sample_time)
         new = usable and (not timed or sample_time > x[_SAMPLE_TIME])
         if new:
             x[_ARRIVAL] = now
@@ -173,6 +175,33 @@ class MasterRobot(LeafSystem):
             c.angular_scale * (self._R_WB @ rotation_B) / dt,
             c.scale * (self._R_WB @ translation_B) / dt,
         )
+
+    def _Unusable(self, context, X_BM, sample_time: float) -> str:
+        """Why this period's sample may not be used, or ""."""
+        if not self._flag(self._valid, context, True):
+            return "no master message, or one of the wrong layout"
+        if X_BM is None or not math.isfinite(sample_time):
+            return "the master's pose is not finite or not a unit quaternion"
+        if not self._flag(self._clutch, context, self.config.clutch):
+            return "the master's clutch is released"
+        return ""
+
+    def _CalcFault(self, context, output):
+        x = context.get_discrete_state(self._state).value()
+        if x[_VALID] >= 0.5:
+            output.set_value("")
+            return
+        sample_time = self._time.Eval(context)[0] if self._time.HasValue(context) else 0.0
+        why = self._Unusable(context, PoseFromVector(self._pose.Eval(context)), sample_time)
+        age = context.get_time() - x[_ARRIVAL]
+        if not math.isfinite(age):
+            why = "no master pose yet" + (f" ({why})" if why else "")
+        elif not why:
+            why = (
+                f"no new master pose for {age * 1e3:.3g} ms (timeout "
+                f"{self.config.timeout * 1e3:.3g} ms)"
+            )
+        output.set_value(why)
 
     def _CalcUserInput(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._state).value()[_TWIST])

@@ -92,7 +92,7 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
                 period=f.sample_period,
                 timeout=f.timeout,
             )
-            return _SensorPorts(sensor)
+            return _SaidPorts(sensor)
         hand = builder.AddNamedSystem(
             "surgeon_hand",
             HandOnHandle(
@@ -106,7 +106,7 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
         builder.Connect(surgeon.GetOutputPort("twist"), hand.GetInputPort("twist"))
         builder.Connect(robot_state, hand.GetInputPort("robot_state"))
         builder.Connect(hand.GetOutputPort("wrench"), sensor.GetInputPort("wrench"))
-        return _SensorPorts(sensor)
+        return _SaidPorts(sensor)
 
     if source == "joystick":
         j = config.joystick
@@ -150,12 +150,13 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
             builder.Connect(surgeon.GetOutputPort(port), hand.GetInputPort(port))
         builder.Connect(hand.GetOutputPort("master_twist"), device.GetInputPort("master_twist"))
         builder.Connect(device.GetOutputPort("master_pose"), master.GetInputPort("master_pose"))
-    return InputPorts(master.GetOutputPort("user_input"), master.GetOutputPort("user_input_valid"))
+    return _SaidPorts(master)
 
 
-def _SensorPorts(sensor) -> InputPorts:
+def _SaidPorts(source) -> InputPorts:
+    """A source's ports, with the ``user_input_fault`` that says why its input is invalid."""
     return InputPorts(
-        sensor.GetOutputPort("user_input"),
-        sensor.GetOutputPort("user_input_valid"),
-        user_input_fault=sensor.GetOutputPort("user_input_fault"),
+        source.GetOutputPort("user_input"),
+        source.GetOutputPort("user_input_valid"),
+        user_input_fault=source.GetOutputPort("user_input_fault"),
     )
