@@ -2,7 +2,8 @@
 
 A point, direction or normal may be given in any frame of the scene (``relative_to``),
 evaluated at the initial configuration; left empty, a point is the task frame's own initial
-position and a direction its initial axis, so the fixture starts satisfied.
+position and a MaintainDirection's direction its initial axis, so the fixture starts satisfied
+(a line's or a cone's direction and a plane's normal must be given).
 """
 
 import logging
@@ -67,9 +68,9 @@ class FixtureConfig:
         approach_time: StayAbovePlane: τ (s) of a damped approach to the plane (0, if empty:
             a hard stop, as the paper's).
 
-    Every field a fixture's type reads is optional but its vectors (see the module doc); one
-    it does not read must be left out (:data:`FIELDS`). Numbers are bounded by 10⁶ (m, s, a
-    weight), and angles by 180°.
+    A field the fixture's type reads may be left out, but for the vectors the module doc names;
+    one it does not read must be left out (:data:`FIELDS`). Numbers are bounded by 10⁶ (m, s,
+    a weight), and angles by 180°.
     """
 
     type: str = ""
