@@ -275,7 +275,9 @@ def test_a_late_tick_holds_and_the_next_on_time_tick_moves(arm, line):
     simulator.AdvanceTo(8.5 * H)
     report = c.GetOutputPort("status_report").Eval(context)
     assert report.status == Status.LATE_TICK, report
-    assert report.message == "6 ms since the last tick (period 1 ms)"
+    assert report.message == (
+        "6 ms since the last tick (period 1 ms; late beyond 1.5 periods, safety.late_tick_factor)"
+    )
     np.testing.assert_array_equal(c.GetOutputPort("joint_state_command").Eval(context)[7:], 0)
     simulator.AdvanceTo(9.5 * H)  # back on time
     assert c.GetOutputPort("status").Eval(context)[0] == Status.OK

@@ -321,7 +321,8 @@ class VirtualFixtureController(LeafSystem):
             report = TickReport(
                 Status.LATE_TICK,
                 (),
-                f"{lateness} (period {self.control_period * 1e3:g} ms)",
+                f"{lateness} (period {self.control_period * 1e3:g} ms; late beyond "
+                f"{self.problem.safety.late_tick_factor:g} periods, safety.late_tick_factor)",
                 np.zeros(n),
             )
         if report.moves:
