@@ -186,7 +186,7 @@ class VirtualFixtureController(LeafSystem):
         self._valid_port = self.DeclareVectorInputPort("user_input_valid", 1)
         self._relax_port = self.DeclareVectorInputPort("relax", 1)
         self._phase_port = self.DeclareVectorInputPort("phase", 1)
-        self._fault_port = self.DeclareAbstractInputPort(
+        self._state_fault_port = self.DeclareAbstractInputPort(
             "robot_state_fault", AbstractValue.Make("")
         )
         self._input_fault_port = self.DeclareAbstractInputPort(
@@ -307,7 +307,7 @@ class VirtualFixtureController(LeafSystem):
         if jump is not None:
             report = jump
         elif report.status is Status.NON_FINITE and not math.isfinite(float(q.sum())):
-            report = _Explained(report, self._fault_port, context)
+            report = _Explained(report, self._state_fault_port, context)
         elif report.status is Status.INPUT_INVALID and not valid:
             report = _Explained(report, self._input_fault_port, context)
         elif (late or overdue) and report.status != Status.NON_FINITE:

@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.systems.lcm import LcmSubscriberSystem, PySerializer
 
 from vf_drake.checks import finite_positive
+from vf_drake.errors import ScenarioError, format_choices
 
 _log = logging.getLogger("vf_drake")
 
@@ -39,8 +40,6 @@ def lcm_url(fail, name: str, value: str) -> None:
     LCM answers an unknown provider with a message on stderr and a bus that never delivers:
     checked here so that a typo fails on load.
     """
-    from vf_drake.errors import format_choices
-
     if not isinstance(value, str) or (value and value.partition("://")[0] not in LCM_PROVIDERS):
         fail(
             name,
@@ -69,8 +68,6 @@ def _UdpmProblem(url: str) -> str:
         port = None
     if not port:
         return "its port must be given, from 1 to 65535"
-    from vf_drake.errors import format_choices
-
     for option, values in urllib.parse.parse_qs(parts.query, keep_blank_values=True).items():
         if option not in UDPM_OPTIONS:
             return f"its option {option!r} must be {format_choices(UDPM_OPTIONS)}"
@@ -94,8 +91,6 @@ def OpenLcm(url: str, field_name: str):
             message names ``field_name``.
     """
     from pydrake.lcm import DrakeLcm
-
-    from vf_drake.errors import ScenarioError
 
     try:
         return DrakeLcm(url) if url else DrakeLcm()

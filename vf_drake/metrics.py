@@ -127,13 +127,20 @@ def _FirstReports(logs) -> dict:
     for log in logs:
         seed = log.meta.get("seed")
         for entry in log.meta.get("first_reports", []):  # absent from older logs
-            last = {**entry.get("last", entry), "seed": seed}  # older logs: the first alone
-            last = {key: last[key] for key in ("t", "seed", "fixtures", "message")}
             if entry["reason"] not in out:
-                first = {key: entry[key] for key in ("t", "fixtures", "message")}
-                out[entry["reason"]] = {**first, "seed": seed}
-            out[entry["reason"]]["last"] = last
+                out[entry["reason"]] = _Report(entry, seed)
+            # Older logs kept the first alone.
+            out[entry["reason"]]["last"] = _Report(entry.get("last", entry), seed)
     return out
+
+
+def _Report(entry: dict, seed) -> dict:
+    return {
+        "t": entry["t"],
+        "seed": seed,
+        "fixtures": entry["fixtures"],
+        "message": entry["message"],
+    }
 
 
 def _Excess(fixture, errors: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray]:

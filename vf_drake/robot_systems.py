@@ -1,11 +1,15 @@
 """Small systems around the robot: the kinematic robot, servo feedforward, encoder noise."""
 
+import logging
+
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.multibody.tree import JointIndex
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain, PassThrough, RandomSource
+
+_log = logging.getLogger("vf_drake")
 
 
 class KinematicRobot(Diagram):
@@ -123,9 +127,6 @@ def WarnIfNoiseDrifts(problem, q0, std: float, period: float) -> list[str]:
     Returns:
         The warnings logged (for a caller to show or test).
     """
-    import logging
-
-    log = logging.getLogger("vf_drake")
     said = []
     for fixture in problem.fixtures:
         correction = fixture.correction_speed * period
@@ -149,5 +150,5 @@ def WarnIfNoiseDrifts(problem, q0, std: float, period: float) -> list[str]:
             f"of {drift * scale:.3g} {unit} outside its {fixture.tolerance * scale:.3g} {unit} "
             "tolerance (plant.step_from: command steps from the command instead)"
         )
-        log.warning("%s", said[-1])
+        _log.warning("%s", said[-1])
     return said
