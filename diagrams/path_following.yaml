@@ -2,9 +2,10 @@
 # The tool tip follows C1, a 5th-degree b-spline through points digitised every 2 mm on five
 # line segments drawn on a flat plate (turns of 90° and 135°); a shaft point 50 mm up the tool
 # follows C2 = C1 + 50 mm along the plate's normal, so the tool stays perpendicular to the plate.
-# VF3 at each tick's closest point and tangent, ε3 = 0.1 mm. The paper: 0.32 ± 0.19 mm (Optotrak,
+# VF3 at each tick's closest point and tangent, ε3 = 0.1 mm; VF2 holds the tool along the normal
+# within the 0.23° the two VF3 allow across the path (they leave it free along it). The paper: 0.32 ± 0.19 mm (Optotrak,
 # five trials, ~150 ms loop). Loop-period study: path_following_40ms.yaml, path_following_150ms.yaml.
-description: Path following along a b-spline (VF3 on tip and shaft), Steady Hand, paper §22.4.1
+description: Path following along a b-spline (VF3 on tip and shaft, VF2 upright), Steady Hand, paper §22.4.1
 robot:
   model: package://vf_drake/steady_hand/steady_hand.sdf
   base_pose: {translation: [0.0, 0.0, 0.0]}
@@ -37,6 +38,7 @@ task: !PathFollowingTask
   stop_distance: 0.002            # the surgeon slows down over the last 2 mm
   end_threshold: 5.0e-4           # then, 0.5 mm from the end, the tool is held there (VF1)
   turn_window: 0.003
+  upright: true                   # VF2 also keeps the tool along the normal (false: VF3 only)
 surgeon:
   wobble: 0.3                     # lateral wobble, 30 % of the push speed, at 0.5 Hz
   wobble_hz: 0.5

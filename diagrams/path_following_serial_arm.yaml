@@ -3,7 +3,7 @@
 # C2 = C1 + 50 mm along the plate's normal (VF3 on each, ε3 = 0.1 mm) — on a robot with no
 # Cartesian stage: every motion of the tip is a combination of seven revolute joints.
 #   vf-drake simulate diagrams/path_following_serial_arm.yaml --plant dynamic --trials 5 --metrics m.json
-description: Path following along a b-spline (VF3 on tip and shaft), 7-DoF serial arm
+description: Path following along a b-spline (VF3 on tip and shaft, VF2 upright), 7-DoF serial arm
 robot:
   model: package://vf_drake/serial_arm/serial_arm.sdf
   base_pose: {translation: [0.0, 0.0, 0.0]}
@@ -48,6 +48,7 @@ task: !PathFollowingTask
   stop_distance: 0.002            # the surgeon slows down over the last 2 mm
   end_threshold: 5.0e-4           # then, 0.5 mm from the end, the tool is held there (VF1)
   turn_window: 0.003
+  upright: true                   # VF2 also keeps the tool along the normal (false: VF3 only)
 surgeon:
   wobble: 0.3                     # lateral wobble, 30 % of the push speed, at 0.5 Hz
   wobble_hz: 0.5

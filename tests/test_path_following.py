@@ -41,13 +41,18 @@ def runs():
     return results
 
 
-def test_task_builds_two_vf3_on_c1_and_c2_then_a_hold(steady_hand):
+def test_task_builds_two_vf3_on_c1_and_c2_a_vf2_upright_then_a_hold(steady_hand):
     task, _ = steady_hand
     follow, hold = task.phases()
-    assert [f.name for f in follow.fixtures] == ["tip_on_c1", "shaft_on_c2"]
-    assert [type(f).__name__ for f in follow.fixtures] == ["MoveAlongLine"] * 2
-    assert [f.frame.name for f in follow.fixtures] == ["tool_tip", "tool_shaft"]
-    assert all(f.tolerance == EPS3 for f in follow.fixtures)
+    assert [f.name for f in follow.fixtures] == ["tip_on_c1", "shaft_on_c2", "tool_upright"]
+    kinds = [type(f).__name__ for f in follow.fixtures]
+    assert kinds == ["MoveAlongLine", "MoveAlongLine", "MaintainDirection"]
+    assert [f.frame.name for f in follow.fixtures] == ["tool_tip", "tool_shaft", "tool_tip"]
+    assert all(f.tolerance == EPS3 for f in follow.fixtures[:2])
+    # Upright within the tilt the two VF3 allow across the path: each frame ε₃ off its line.
+    upright = follow.fixtures[2]
+    assert upright.tolerance == pytest.approx(math.atan(2 * EPS3 / 0.05))
+    np.testing.assert_allclose(upright.direction_W, -task.normal_W)
     assert [g.measure.name for g in follow.goals] == ["tip_at_end"]
     assert [f.name for f in hold.fixtures] == ["tip_at_end", "shaft_at_end"]
     # Π is the plate's surface at z = 0.29 m; C₁ interpolates the vertices there.
@@ -301,3 +306,24 @@ def test_figures_are_written(runs, tmp_path):
     for name, width in (("fig_22_5.png", 1400), ("fig_22_6.png", 1900)):
         with Image.open(tmp_path / name) as image:
             assert image.width >= width, name
+
+
+@pytest.mark.parametrize("upright", [True, False])
+def test_upright_keeps_a_fast_push_within_eps3_at_the_first_turn(upright):
+    # At 50 mm/s (the Steady Hand's stage speed) the two VF3 alone let the tool tilt along the
+    # path, and the 90° turn turns that tilt into an error across the new tangent.
+    scenario = _scenario(
+        duration=0.6, settings=["task.push_speed=0.05", f"task.upright={upright}"]
+    )
+    scenario.plant.mode = "kinematic"
+    result = RunScenario(scenario, progress=False)
+    errors = result.metrics["errors"]
+    assert result.metrics["values"]["path_progress"]["mean"] > 16.2 / 67  # past the turn
+    if upright:
+        assert errors["fixture.shaft_on_c2"]["max"] <= EPS3 * 1e3
+        assert errors["tool_perpendicular_error"]["max"] <= math.degrees(
+            math.atan(2 * EPS3 / 0.05)
+        )
+    else:
+        assert "fixture.tool_upright" not in errors
+        assert errors["fixture.shaft_on_c2"]["max"] > 2 * EPS3 * 1e3

@@ -5,7 +5,12 @@ Femur cutting, modelled as in the paper: the tool tip (task frame {t}) follows C
 plane Π of a plate, while a point on the shaft (task frame {s}) follows C₂, C₁ translated
 along Π's normal by the tip-to-shaft distance — so the tool stays perpendicular to Π. Each
 tick, x_p,t^cl is the point of C₁ closest to the tip and x_p,s^cl its projection on C₂; VF3
-holds each frame within ε₃ of the tangent line at its point. Once the tip is within
+holds each frame within ε₃ of the tangent line at its point. The two VF3 hold the tool
+perpendicular across the path only: along the tangent the shaft point is free, so the tool may
+tilt forward, and at a turn that tilt becomes an error across the new tangent (on the kinematic
+plant at 50 mm/s, 0.28 mm on the shaft). So by default a VF2 also holds the tool axis along −n̂
+within the tilt the two VF3 allow across the path, atan(2ε₃ / shaft_offset); ``upright:
+false`` leaves the paper's two VF3 alone. Once the tip is within
 ``end_threshold`` of C₁'s end, a second phase holds the tool there, perpendicular (VF1 on
 both frames), so that the hand's drift does not carry it past the end along the last tangent.
 
@@ -22,7 +27,7 @@ import numpy as np
 from vf_drake.checks import positive, task_frame, vector
 from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
-from vf_drake.fixtures import MoveAlongLine, StayOnPoint
+from vf_drake.fixtures import MaintainDirection, MoveAlongLine, StayOnPoint
 from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
@@ -64,6 +69,9 @@ class PathFollowingTask:
             the tip is held at the end.
         turn_window: Ticks whose closest point lies within this arc length of a turn count
             as "at the turn" for ``turn_path_error`` (m).
+        upright: Also hold the tool axis along −n̂ (VF2, ``tool_upright``) within
+            :attr:`PathFollowing.tilt_tolerance` (rad), so that the tool cannot tilt along the
+            path either; false: the paper's two VF3 alone.
     """
 
     tip_frame: str = "tool_tip"
@@ -79,6 +87,7 @@ class PathFollowingTask:
     stop_distance: float = 0.002
     end_threshold: float = 5e-4
     turn_window: float = 0.003
+    upright: bool = True
 
     def check(self, fail, frame_names) -> None:
         for name in ("tip_frame", "shaft_frame"):
@@ -99,10 +108,12 @@ class PathFollowingTask:
 
 
 class PathFollowing(Task):
-    """VF3 on the tip along C₁ and VF3 on a shaft point along C₂ = C₁ + shaft_offset · n̂.
+    """VF3 on the tip along C₁ and VF3 on a shaft point along C₂ = C₁ + shaft_offset · n̂,
+    and (``upright``) VF2 on the tool axis along −n̂.
 
-    Phases: ``follow_path`` (the two VF3), until the tip is within ``end_threshold`` of C₁'s
-    end; then ``hold_at_end`` (VF1 on the tip at the end and on the shaft point above it).
+    Phases: ``follow_path`` (the two VF3 and the VF2), until the tip is within
+    ``end_threshold`` of C₁'s end; then ``hold_at_end`` (VF1 on the tip at the end and on the
+    shaft point above it).
     """
 
     config_type = PathFollowingTask
@@ -139,6 +150,15 @@ class PathFollowing(Task):
         # Listed before the shaft's: the shaft's line reads the tip's closest point of the tick.
         self._tip_on_c1 = MoveAlongLine("tip_on_c1", self.tip, self.tip_line, **options)
         self._shaft_on_c2 = MoveAlongLine("shaft_on_c2", self.shaft, self.shaft_line, **options)
+        #: The tilt (rad) the two VF3 allow across the path, each frame ε₃ off its line.
+        self.tilt_tolerance = math.atan(2.0 * config.tolerance / config.shaft_offset)
+        self._upright = MaintainDirection(
+            "tool_upright",
+            self.tip,
+            -self.normal_W,
+            tolerance=self.tilt_tolerance,
+            representation=config.representation,
+        )
         self._tip_at_end = StayOnPoint("tip_at_end", self.tip, self.end_W, **options)
         # Held, the tool must not tilt either: with the tip pinned the hand's drift would.
         self._shaft_at_end = StayOnPoint(
@@ -161,10 +181,11 @@ class PathFollowing(Task):
     # ------------------------------------------------------------------ control
 
     def phases(self):
+        upright = [self._upright] if self.config.upright else []
         return [
             Phase(
                 "follow_path",
-                [self._tip_on_c1, self._shaft_on_c2],
+                [self._tip_on_c1, self._shaft_on_c2, *upright],
                 goals=[Goal(self._tip_at_end, self.config.end_threshold)],
             ),
             Phase("hold_at_end", [self._tip_at_end, self._shaft_at_end]),
