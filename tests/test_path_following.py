@@ -41,18 +41,22 @@ def runs():
     return results
 
 
-def test_task_builds_two_vf3_on_c1_and_c2_a_vf2_upright_then_a_hold(steady_hand):
+def test_task_builds_two_vf3_a_vf2_upright_and_a_speed_cap_then_a_hold(steady_hand):
     task, _ = steady_hand
     follow, hold = task.phases()
-    assert [f.name for f in follow.fixtures] == ["tip_on_c1", "shaft_on_c2", "tool_upright"]
+    names = [f.name for f in follow.fixtures]
+    assert names == ["tip_on_c1", "shaft_on_c2", "tool_upright", "slow_at_turns"]
     kinds = [type(f).__name__ for f in follow.fixtures]
-    assert kinds == ["MoveAlongLine", "MoveAlongLine", "MaintainDirection"]
-    assert [f.frame.name for f in follow.fixtures] == ["tool_tip", "tool_shaft", "tool_tip"]
+    assert kinds == ["MoveAlongLine", "MoveAlongLine", "MaintainDirection", "SlowAtTurns"]
+    frames = [f.frame.name for f in follow.fixtures]
+    assert frames == ["tool_tip", "tool_shaft", "tool_tip", "tool_tip"]
     assert all(f.tolerance == EPS3 for f in follow.fixtures[:2])
     # Upright within the tilt the two VF3 allow across the path: each frame ε₃ off its line.
-    upright = follow.fixtures[2]
+    upright, slow = follow.fixtures[2:]
     assert upright.tolerance == pytest.approx(math.atan(2 * EPS3 / 0.05))
     np.testing.assert_allclose(upright.direction_W, -task.normal_W)
+    # The speed cap reads the tip's closest point on C₁, found by tip_on_c1 first in the tick.
+    assert slow.line is task.tip_line and slow.acceleration == 1.0
     assert [g.measure.name for g in follow.goals] == ["tip_at_end"]
     assert [f.name for f in hold.fixtures] == ["tip_at_end", "shaft_at_end"]
     # Π is the plate's surface at z = 0.29 m; C₁ interpolates the vertices there.
@@ -327,3 +331,47 @@ def test_upright_keeps_a_fast_push_within_eps3_at_the_first_turn(upright):
     else:
         assert "fixture.tool_upright" not in errors
         assert errors["fixture.shaft_on_c2"]["max"] > 2 * EPS3 * 1e3
+
+
+@pytest.mark.parametrize("capped", [True, False])
+def test_slow_at_turns_keeps_a_fast_push_within_eps3_on_the_dynamic_plant(capped):
+    # The PD servo lags a set-point that turns at 50 mm/s through the 135° turns (0.1 mm radius):
+    # capping the speed by the curvature keeps the tip, not only its command, within ε₃.
+    cap = "1.0" if capped else ".inf"
+    settings = ["task.push_speed=0.05", f"task.turn_acceleration={cap}"]
+    result = RunScenario(_scenario(duration=1.4, settings=settings), progress=False)
+    errors = result.metrics["errors"]
+    assert result.metrics["values"]["path_progress"]["mean"] > 54 / 67  # past the last turn
+    assert ("fixture.slow_at_turns" in errors) == capped
+    if capped:
+        assert errors["tip_path_error"]["max"] <= EPS3 * 1e3
+    else:
+        assert errors["tip_path_error"]["max"] > 1.5 * EPS3 * 1e3
+
+
+def test_slow_at_turns_caps_each_step_along_the_tangent(steady_hand):
+    task, model = steady_hand
+    scenario = _scenario(duration=1.2, settings=["task.push_speed=0.05"])
+    scenario.plant.mode = "kinematic"
+    log = RunScenario(scenario, progress=False).logs[0]
+    slow = next(f for f in task.phases()[0].fixtures if f.name == "slow_at_turns")
+    kinematics = Kinematics(model.plant)
+    p = np.array([kinematics(task.tip, q).p_WF for q in log.q])
+    u = task.curve.closest_parameters(p[:-1])
+    along = np.einsum("ij,ij->i", task.curve.tangents(u), np.diff(p, axis=0))
+    limit = np.array([slow.speed_limit(x) for x in u]) * scenario.control_period
+    # The kinematic robot is its command: each step within the cap (and the linearisation's
+    # second order), and the cap met at the turns.
+    assert np.all(along <= limit * 1.01 + 1e-9)
+    assert np.any(along > 0.98 * limit) and limit.min() < 0.02 * scenario.control_period
+
+
+@pytest.mark.parametrize("value", ["0", "-1", ".nan", "1e9"])
+def test_a_turn_acceleration_out_of_range_is_refused(value):
+    with pytest.raises(ScenarioError, match=r"task.turn_acceleration.*\(0, 1000\] m/s², or .inf"):
+        _scenario(settings=[f"task.turn_acceleration={value}"])
+
+
+def test_no_speed_cap_with_an_infinite_turn_acceleration():
+    task, _ = build_task(_scenario(settings=["task.turn_acceleration=.inf"]))
+    assert "slow_at_turns" not in [f.name for f in task.phases()[0].fixtures]

@@ -305,7 +305,8 @@ def test_the_controller_drives_the_driver_in_another_process_over_udp(tmp_path):
     codes = set(np.unique(log.status[:, 0]).astype(int))
     # On a loaded machine the loop may fall behind real time: it then holds (late, or the
     # state stale), which is right; the figures of an unloaded run are the bench's.
-    assert log.ticks >= 1000 and codes <= {Status.OK, Status.NON_FINITE, Status.LATE_TICK}
+    why = (log.ticks, sorted(codes), result.metrics.get("first_reports"))
+    assert log.ticks >= 1000 and codes <= {Status.OK, Status.NON_FINITE, Status.LATE_TICK}, why
     assert result.simulations[0].hardware.publisher.published >= 100
     taken = re.search(r"(\d+) commands taken", err)
     assert taken and int(taken.group(1)) >= 100, err

@@ -29,6 +29,7 @@ from vf_drake.fixtures import (
     MoveAlongLine,
     PassThroughPoint,
     RotateAroundLine,
+    SlowAtTurns,
     StayAbovePlane,
     StayOnPoint,
 )
@@ -57,6 +58,7 @@ __all__ = [
     "SafetyLimits",
     "ScenarioError",
     "SimulationError",
+    "SlowAtTurns",
     "SolverError",
     "Status",
     "StayAbovePlane",

@@ -211,6 +211,13 @@ class PathCurve:
         d = self._d1.vector_values(u).T
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
+    def curvatures(self, u) -> np.ndarray:
+        """The curvature κ = |c' × c''| / |c'|³ (1/m) at many parameters, shape (k,)."""
+        u = np.clip(np.asarray(u, dtype=float).reshape(-1), self.start, self.end)
+        d1 = self._d1.vector_values(u).T
+        d2 = self._d2.vector_values(u).T
+        return np.linalg.norm(np.cross(d1, d2), axis=1) / np.linalg.norm(d1, axis=1) ** 3
+
     def arc_length(self, u):
         """Arc length from the start to u (m); scalar or array like u."""
         return np.interp(u, self._table_u, self._table_arc)

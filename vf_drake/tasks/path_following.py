@@ -27,7 +27,7 @@ import numpy as np
 from vf_drake.checks import positive, task_frame, vector
 from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
-from vf_drake.fixtures import MaintainDirection, MoveAlongLine, StayOnPoint
+from vf_drake.fixtures import MaintainDirection, MoveAlongLine, SlowAtTurns, StayOnPoint
 from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
@@ -72,6 +72,11 @@ class PathFollowingTask:
         upright: Also hold the tool axis along −n̂ (VF2, ``tool_upright``) within
             :attr:`PathFollowing.tilt_tolerance` (rad), so that the tool cannot tilt along the
             path either; false: the paper's two VF3 alone.
+        turn_acceleration: Cap the tip's speed along C₁ so that it turns and brakes with at
+            most this acceleration (m/s², :class:`~vf_drake.fixtures.SlowAtTurns`,
+            ``slow_at_turns``), for a servo that lags a turning set-point; ``.inf``: no cap.
+            The default 1 m/s² allows 10 mm/s at C₁'s sharpest turns (0.1 mm radius), above
+            the default push.
     """
 
     tip_frame: str = "tool_tip"
@@ -88,6 +93,7 @@ class PathFollowingTask:
     end_threshold: float = 5e-4
     turn_window: float = 0.003
     upright: bool = True
+    turn_acceleration: float = 1.0
 
     def check(self, fail, frame_names) -> None:
         for name in ("tip_frame", "shaft_frame"):
@@ -105,6 +111,11 @@ class PathFollowingTask:
         positive(fail, "task.shaft_offset", self.shaft_offset, upper=1.0)
         CheckPathSettings(fail, self)
         positive(fail, "task.turn_window", self.turn_window, upper=0.1)
+        a = self.turn_acceleration
+        if a != math.inf and (
+            isinstance(a, bool) or not (isinstance(a, (int, float)) and 0 < a <= 1e3)
+        ):
+            fail("task.turn_acceleration", f"must be in (0, 1000] m/s², or .inf: no cap; got {a}")
 
 
 class PathFollowing(Task):
@@ -159,6 +170,11 @@ class PathFollowing(Task):
             tolerance=self.tilt_tolerance,
             representation=config.representation,
         )
+        self._slow_at_turns = None
+        if config.turn_acceleration != math.inf:
+            self._slow_at_turns = SlowAtTurns(
+                "slow_at_turns", self.tip, self.tip_line, acceleration=config.turn_acceleration
+            )
         self._tip_at_end = StayOnPoint("tip_at_end", self.tip, self.end_W, **options)
         # Held, the tool must not tilt either: with the tip pinned the hand's drift would.
         self._shaft_at_end = StayOnPoint(
@@ -182,10 +198,12 @@ class PathFollowing(Task):
 
     def phases(self):
         upright = [self._upright] if self.config.upright else []
+        slow = [self._slow_at_turns] if self._slow_at_turns is not None else []
         return [
             Phase(
                 "follow_path",
-                [self._tip_on_c1, self._shaft_on_c2, *upright],
+                # slow_at_turns reads the tip's closest point of the tick: after tip_on_c1.
+                [self._tip_on_c1, self._shaft_on_c2, *upright, *slow],
                 goals=[Goal(self._tip_at_end, self.config.end_threshold)],
             ),
             Phase("hold_at_end", [self._tip_at_end, self._shaft_at_end]),
