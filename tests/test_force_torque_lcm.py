@@ -1,6 +1,7 @@
 """A real F/T sensor over LCM: its readings drive the tool, its silence holds it, its handle's
 weight is not a push."""
 
+import copy
 from dataclasses import replace
 from pathlib import Path
 
@@ -182,9 +183,9 @@ def test_a_frozen_driver_repeating_one_timestamp_goes_stale():
     assert rig.status() == Status.INPUT_INVALID
 
 
-def sensor_at(plant, config, steps):
+def sensor_at(plant, config, steps, outputs=("measured_wrench", "user_input", "user_input_valid")):
     """A ForceSensor on LCM ports fed by hand: ``steps`` is [(q, reading, until_s)]; returns its
-    (measured_wrench, user_input, user_input_valid) at the end."""
+    ``outputs`` at the end (by default measured_wrench, user_input, user_input_valid)."""
     builder = DiagramBuilder()
     sensor = builder.AddSystem(ForceSensor(plant, TIP, config, period=H))
     simulator = Simulator(builder.Build())
@@ -196,10 +197,7 @@ def sensor_at(plant, config, steps):
         )
         sensor.GetInputPort("reading").FixValue(context, reading)
         simulator.AdvanceTo(until)
-    return tuple(
-        sensor.GetOutputPort(name).Eval(context).copy()
-        for name in ("measured_wrench", "user_input", "user_input_valid")
-    )
+    return tuple(copy.copy(sensor.GetOutputPort(name).Eval(context)) for name in outputs)
 
 
 def test_the_handles_weight_is_taken_off_as_the_sensor_tilts():
@@ -256,6 +254,31 @@ def test_a_spike_while_taring_is_not_tared():
     assert valid[0] == 1.0
     np.testing.assert_allclose(measured, 0.0, atol=1e-15)
     np.testing.assert_allclose(user_input, 0.0, atol=1e-15)
+
+
+def test_a_hand_resting_on_the_handle_is_not_tared():
+    """A steady 6 N push at start is as still as a bias: tared, the tool would have driven
+    against the hand at 24 mm/s once it let go. Beyond tare_limit the tare begins again, and
+    the fault says why, until the hand is off."""
+    model = MakeControlModel(LoadScenario(DIAGRAMS / "virtual_rcm.yaml"))
+    plant, q0 = model.plant, model.q0
+    config = replace(ForceSensorConfig(), source="lcm")
+    resting = BIAS + np.r_[np.zeros(3), 6.0, 0.0, 0.0]
+    outputs = ("user_input_valid", "user_input_fault")
+    valid, fault = sensor_at(plant, config, [(q0, resting, 0.2)], outputs)
+    assert valid[0] == 0.0
+    assert fault.endswith(
+        "the still reading fx 6.3 N is more than a tare takes (±5 N, input.force.tare_limit): "
+        "a hand on the handle?"
+    ), fault
+    steps = [(q0, resting, 0.2), (q0, BIAS, 0.3)]  # the hand lets go
+    measured, user_input, valid = sensor_at(plant, config, steps)
+    assert valid[0] == 1.0
+    np.testing.assert_allclose(measured, 0.0, atol=1e-12)  # the bias alone is the tare
+    np.testing.assert_allclose(user_input, 0.0, atol=1e-12)
+    # A sensor whose own bias is that large: its tare_limit raised, it is tared.
+    valid, fault = sensor_at(plant, replace(config, tare_limit=7.0), [(q0, resting, 0.2)], outputs)
+    assert valid[0] == 1.0 and fault == ""
 
 
 @pytest.mark.parametrize(

@@ -45,6 +45,12 @@ class ForceSensorConfig:
             invalid until then): one spike, or a hand moving on the handle, is not tared.
         tare_time: How long a real sensor's readings are averaged for the tare (s).
         tare_stillness: How far (N; N·m × 0.01 m for torques) those readings may spread.
+        tare_limit: The largest still mean a real sensor's tare takes, per axis (N; N·m × 0.01 m
+            for torques): its zero offset, and the handle's weight unless ``payload_mass``
+            takes it off. A larger one is a hand resting on the handle, which tared would drive
+            the tool away from the hand once it lets go (20 mm/s for 5 N at the default
+            admittance); the tare begins again. The default, 5 N, allows a handle of 0.5 kg;
+            with the handle's mass given, lower it to the sensor's own offset.
         dead_band: Forces below this magnitude (N) command no motion; torques below
             dead_band × 0.01 m likewise.
         force_range: Largest force magnitude per axis the sensor reads (N); beyond it the
@@ -74,6 +80,7 @@ class ForceSensorConfig:
     tare: bool = True
     tare_time: float = 0.05
     tare_stillness: float = 0.5
+    tare_limit: float = 5.0
     dead_band: float = 0.0
     force_range: float = 36.0
     torque_range: float = 0.5
@@ -182,6 +189,7 @@ class InputConfig:
             "timeout",
             "tare_time",
             "tare_stillness",
+            "tare_limit",
         ):
             positive(fail, f"input.force.{name}", getattr(f, name))
         if isinstance(f.filter_order, bool) or f.filter_order not in (1, 2, 3, 4):

@@ -117,7 +117,8 @@ class ForceSensorReading(LeafSystem):
     plus that sample's noise), latched by an initialization event; a real sensor's mean over
     ``config.tare_time`` of good readings that stay within ``config.tare_stillness`` of each
     other, gathered by the update every ``period`` and begun again whenever they spread
-    farther (the output is invalid until then).
+    farther, or when their mean is beyond ``config.tare_limit`` — a hand resting on the handle,
+    not a bias (the output is invalid until then, and its fault says so).
 
     Args:
         plant: The controller's plant (its gravity weighs the payload).
@@ -156,11 +157,13 @@ class ForceSensorReading(LeafSystem):
         self._state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
         if not self._real:  # after robot_state: the simulated sensor's ports keep their order
             self._noise = self.DeclareVectorInputPort("noise", 6)
-        # [tare (6); 1 once tared; the readings gathered for it: sum (6), min (6), max (6), count].
-        self._tare = self.DeclareDiscreteState(26)
+        # [tare (6); 1 once tared; the readings gathered for it: sum (6), min (6), max (6), count;
+        # 1 if the last still mean was refused (then held in the tare's six, for the fault)].
+        self._tare = self.DeclareDiscreteState(27)
         self._tare_samples = max(1, round(config.tare_time / period))
         stillness = config.tare_stillness
         self._tare_spread = np.r_[[0.01 * stillness] * 3, [stillness] * 3]
+        self._tare_limit = np.r_[[0.01 * config.tare_limit] * 3, [config.tare_limit] * 3]
         # Each output reads one sample: the reading and the sensor's pose are computed once.
         self._measurement = self.DeclareCacheEntry(
             "measurement",
@@ -211,6 +214,12 @@ class ForceSensorReading(LeafSystem):
             if tare[25] < self._tare_samples:
                 return
             tare[:6] = total / tare[25]
+            # A still push is still: more than a sensor's bias is a hand on the handle, which
+            # tared would drive the tool against it once let go. Begin again; the fault says so.
+            tare[26] = float(np.any(np.abs(tare[:6]) > self._tare_limit))
+            if tare[26]:
+                tare[25] = 0.0
+                return
         else:  # the simulated hand is off the handle at t = 0: the reading's offset alone
             tare[:6] = self._bias + self._sigma * self._noise.Eval(context)
         tare[6] = 1.0
@@ -252,6 +261,8 @@ class ForceSensorReading(LeafSystem):
                 f"the F/T sensor is taring ({tare[25]:.0f} of {self._tare_samples} still "
                 "readings: hands off the handle)"
             )
+            if tare[26]:
+                fault += "; " + _TareLimitFault(tare[:6], self._tare_limit)
         p_WS = self._sensor.X_WF(self._plant_context).translation()
         p_WC = self._command.X_WF(self._plant_context).translation()
         value.set_value(_Measurement(compensated - tare[:6], R_WS, p_WC - p_WS, not fault, fault))
@@ -308,6 +319,16 @@ def _RangeFault(raw: np.ndarray, limit: np.ndarray) -> str:
     return (
         f"the F/T reading is beyond the sensor's range ({name} {raw[i]:.4g} {unit}, range "
         f"±{limit[i]:g} {unit})"
+    )
+
+
+def _TareLimitFault(mean: np.ndarray, limit: np.ndarray) -> str:
+    """Why a still mean was not taken as the tare: its largest axis against the limit."""
+    i = int(np.argmax(np.abs(mean) / limit))
+    name, unit = _AXES[i]
+    return (
+        f"the still reading {name} {mean[i]:.4g} {unit} is more than a tare takes (±{limit[i]:g} "
+        f"{unit}, input.force.tare_limit): a hand on the handle?"
     )
 
 
