@@ -8,10 +8,16 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vf_drake.cli import DIAGRAMS_DIR
-from vf_drake.diagram import BuildSimulation
-from vf_drake.robot_systems import AddServoFeedforward, KinematicRobot, WarnIfNoiseDrifts
+from vf_drake.diagram import BuildSimulation, MakeControlModel
+from vf_drake.robot_systems import (
+    AddServoFeedforward,
+    KinematicRobot,
+    WarnIfNoiseDrifts,
+    WarnIfServoRings,
+)
 from vf_drake.scenario import LoadScenario
 from vf_drake.scene import AddScene
+from vf_drake.simulation import RunScenario
 
 
 def test_the_kinematic_robot_passes_its_command_through_with_named_ports():
@@ -84,3 +90,32 @@ def test_encoder_noise_that_fixtures_would_drift_with_is_warned_of(caplog):
     assert "fixture 'port''s frame about 0.1" in said[0] and "plant.step_from: command" in said[0]
     assert said[0] in caplog.text
     assert WarnIfNoiseDrifts(problem, q0, 1e-5, h) == []  # 1e-5 stays within the tolerance
+
+
+@pytest.mark.parametrize("path", sorted(DIAGRAMS_DIR.glob("*.yaml")), ids=lambda p: p.stem)
+def test_the_shipped_servo_gains_are_damped(path):
+    scenario = LoadScenario(path)
+    model = MakeControlModel(scenario)
+    assert WarnIfServoRings(model.plant, model.q0, scenario.plant.pd) == []
+
+
+def test_a_ringing_servo_is_warned_of_with_the_gain_that_damps_it(caplog):
+    """revolute_kd 1e-3 on the trocar's arm had carried its port 0.34 mm beyond its 0.1 mm."""
+    scenario = LoadScenario(DIAGRAMS_DIR / "trocar.yaml", settings=["plant.pd.revolute_kd=1e-3"])
+    model = MakeControlModel(scenario)
+    said = WarnIfServoRings(model.plant, model.q0, scenario.plant.pd)
+    assert len(said) == 1 and said[0].startswith(
+        "plant.pd: revolute_kd 0.001 with revolute_kp 200000 leaves the servo underdamped on "
+        "'joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6', 'joint_7' (damping "
+        "ratio down to 0.00037, on 'joint_2')"
+    )
+    least = float(said[0].rsplit("revolute_kd ≥ ", 1)[1].split()[0])
+    damped = LoadScenario(
+        DIAGRAMS_DIR / "trocar.yaml", settings=[f"plant.pd.revolute_kd={least * 1.01}"]
+    )
+    assert WarnIfServoRings(model.plant, model.q0, damped.plant.pd) == []
+    # A dynamic run says so once, at its start.
+    caplog.clear()
+    scenario.duration = 0.01
+    RunScenario(scenario, progress=False)
+    assert caplog.text.count("leaves the servo underdamped") == 1

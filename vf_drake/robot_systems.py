@@ -114,6 +114,58 @@ def AddEncoderNoise(builder, state_port, num_positions: int, std: float, period:
     return adder.get_output_port(), source
 
 
+#: A servo joint less damped than this rings: a step response overshoots by 37 % at 0.3.
+MIN_DAMPING_RATIO = 0.3
+
+
+def WarnIfServoRings(plant, q0, gains) -> list[str]:
+    """Logs a warning for each one-degree-of-freedom joint whose PD servo ``gains`` leave it
+    underdamped at q0: ζ = (k_d + b) / (2 √(k_p m)) < :data:`MIN_DAMPING_RATIO`, with m the
+    joint's diagonal of the mass matrix at q0 (kg or kg·m²; the rotor's reflected inertia is
+    in it) and b its viscous damping (the feedforward cancels b v_d, so b damps v − v_d too).
+
+    A ringing servo overshoots what the controller commanded, and so its fixtures: with
+    ``revolute_kd: 1e-3`` a trocar's port had gone 0.34 mm beyond its 0.1 mm, every tick OK.
+
+    Args:
+        plant: A finalized MultibodyPlant of the robot (the controller's model will do).
+        q0: The joint positions to take the inertia at (rad or m), shape (n,).
+        gains: The :class:`~vf_drake.scenario.PdGains`.
+
+    Returns:
+        The warnings logged (for a caller to show or test).
+    """
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    M = plant.CalcMassMatrix(context)
+    rings = {}  # joint type → [(ζ, joint name, the k_d that gives MIN_DAMPING_RATIO)]
+    for i in range(plant.num_joints()):
+        joint = plant.get_joint(JointIndex(i))
+        if joint.num_velocities() != 1:
+            continue
+        kind = "prismatic" if joint.type_name() == "prismatic" else "revolute"
+        kp, kd = getattr(gains, f"{kind}_kp"), getattr(gains, f"{kind}_kd")
+        m = float(M[joint.velocity_start(), joint.velocity_start()])
+        b = float(joint.default_damping_vector()[0])
+        zeta = (kd + b) / (2.0 * np.sqrt(kp * m))
+        if zeta < MIN_DAMPING_RATIO:
+            least = 2.0 * MIN_DAMPING_RATIO * np.sqrt(kp * m) - b
+            rings.setdefault(kind, []).append((zeta, joint.name(), least))
+    said = []
+    for kind, joints in rings.items():
+        zeta, name, _ = min(joints)
+        names = ", ".join(f"'{j[1]}'" for j in joints)
+        said.append(
+            f"plant.pd: {kind}_kd {getattr(gains, f'{kind}_kd'):g} with {kind}_kp "
+            f"{getattr(gains, f'{kind}_kp'):g} leaves the servo underdamped on {names} "
+            f"(damping ratio down to {zeta:.2g}, on '{name}'): it rings and overshoots the "
+            f"commands, and with them the fixtures; {kind}_kd ≥ "
+            f"{max(j[2] for j in joints):.3g} gives each ζ ≥ {MIN_DAMPING_RATIO:g}"
+        )
+        _log.warning("%s", said[-1])
+    return said
+
+
 def WarnIfNoiseDrifts(problem, q0, std: float, period: float) -> list[str]:
     """Logs a warning for each fixture that encoder noise of ``std`` would walk out of its
     tolerance when each step starts from the noisy reading (``step_from: measured``).

@@ -26,7 +26,7 @@ from vf_drake.logs import ARRAYS, SaveLogs, TrialLog
 from vf_drake.metrics import ComputeMetrics
 from vf_drake.outputs import CheckWritable
 from vf_drake.pacing import SpinPacer
-from vf_drake.robot_systems import WarnIfNoiseDrifts
+from vf_drake.robot_systems import WarnIfNoiseDrifts, WarnIfServoRings
 from vf_drake.scenario import check_trials
 
 #: Simulated seconds between progress updates (and chances to stop cleanly).
@@ -134,7 +134,7 @@ def RunScenario(
             # and the metrics need its task and plant.
             simulations.append(BuildSimulation(scenario, seed=seed, input_source=input_source))
             _CheckLogMemory(simulations[0], scenario, trials, concurrent=min(jobs, trials))
-            _WarnOfNoise(simulations[0], scenario)
+            _WarnOfPlant(simulations[0], scenario)
             _RunInProcesses(
                 scenario, seed, input_source, trials, min(jobs, trials), bar, logs, wall
             )
@@ -143,7 +143,7 @@ def RunScenario(
             sim = BuildSimulation(scenario, meshcat=view, seed=seed + k, input_source=input_source)
             if k == 0:
                 _CheckLogMemory(sim, scenario, trials, concurrent=1)
-                _WarnOfNoise(sim, scenario)
+                _WarnOfPlant(sim, scenario)
             simulations.append(sim)
             start = time.perf_counter()
             try:
@@ -210,12 +210,15 @@ def _CheckLogMemory(sim, scenario, trials: int, *, concurrent: int) -> None:
         )
 
 
-def _WarnOfNoise(sim, scenario) -> None:
-    """Warns (once a run) of encoder noise that fixtures would drift with (see
-    :func:`~vf_drake.robot_systems.WarnIfNoiseDrifts`)."""
+def _WarnOfPlant(sim, scenario) -> None:
+    """Warns (once a run) of encoder noise that fixtures would drift with, and of a simulated
+    servo that rings (see :func:`~vf_drake.robot_systems.WarnIfNoiseDrifts` and
+    :func:`~vf_drake.robot_systems.WarnIfServoRings`)."""
     noise = scenario.noise.encoder
     if noise > 0 and sim.hardware is None and sim.controller.step_from == "measured":
         WarnIfNoiseDrifts(sim.controller.problem, sim.model.q0, noise, scenario.control_period)
+    if scenario.plant.mode == "dynamic":
+        WarnIfServoRings(sim.model.plant, sim.model.q0, scenario.plant.pd)
 
 
 def _argument_error(name: str, message: str):
