@@ -136,6 +136,15 @@ def test_an_unknown_driver_plant_is_a_clear_error():
         BuildRobotDriver(line_scenario(), plant_mode="lcm")
 
 
+def test_the_driver_warns_of_a_ringing_servo_as_a_simulation_does(caplog):
+    scenario = line_scenario()
+    scenario.plant.pd.prismatic_kd = 1.0
+    BuildRobotDriver(scenario, plant_mode="kinematic")
+    assert "underdamped" not in caplog.text  # a kinematic driver has no servo to ring
+    BuildRobotDriver(scenario)
+    assert "plant.pd: prismatic_kd 1 with prismatic_kp 200000 leaves the servo" in caplog.text
+
+
 # ------------------------------------------------------- a controller driving the driver
 
 

@@ -86,3 +86,12 @@ def test_bad_arguments_are_named(corners):
             SlowAtTurns("slow", frame, line, acceleration=bad)
     with pytest.raises(FixtureError, match=r"fixture 'slow': line must be a CurveLine"):
         SlowAtTurns("slow", frame, ([0, 0, 0], [1, 0, 0]), acceleration=A)
+
+
+def test_the_profile_is_the_lower_envelope_of_the_braking_cones(corners):
+    u, v = TurnSpeedProfile(corners, A)
+    s = corners.arc_length(u)
+    turn = np.minimum(A / corners.curvatures(u), STRAIGHT_SPEED**2)
+    picked = slice(None, None, 37)
+    brute = np.min(turn[None, :] + 2 * A * np.abs(s[picked, None] - s[None, :]), axis=1)
+    np.testing.assert_allclose(v[picked] ** 2, brute, rtol=1e-9, atol=1e-15)

@@ -35,6 +35,7 @@ from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
 
 from vf_drake.errors import ScenarioError, SimulationError
 from vf_drake.robot_lcm import MakeRobotStateMessage, MessagePositions
+from vf_drake.robot_systems import WarnIfServoRings
 
 #: The plant modes a driver simulates.
 DRIVER_PLANT_MODES = ("dynamic", "kinematic")
@@ -287,6 +288,8 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name or 'robot'}_driver")
+    if plant_mode == "dynamic":
+        WarnIfServoRings(model.plant, model.q0, config.pd)
     return RobotDriver(diagram, servo, plant, model.q0, lcm)
 
 

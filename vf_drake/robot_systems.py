@@ -119,10 +119,12 @@ MIN_DAMPING_RATIO = 0.3
 
 
 def WarnIfServoRings(plant, q0, gains) -> list[str]:
-    """Logs a warning for each one-degree-of-freedom joint whose PD servo ``gains`` leave it
-    underdamped at q0: ζ = (k_d + b) / (2 √(k_p m)) < :data:`MIN_DAMPING_RATIO`, with m the
-    joint's diagonal of the mass matrix at q0 (kg or kg·m²; the rotor's reflected inertia is
-    in it) and b its viscous damping (the feedforward cancels b v_d, so b damps v − v_d too).
+    """Logs a warning for each joint type (prismatic, revolute) whose PD servo ``gains`` leave
+    one-degree-of-freedom joints underdamped at q0: ζ = (k_d + b) / (2 √(k_p m)) <
+    :data:`MIN_DAMPING_RATIO`, with m the joint's diagonal of the mass matrix at q0 (kg or
+    kg·m²; the rotor's reflected inertia is in it) and b its viscous damping (the feedforward
+    cancels b v_d, so b damps v − v_d too). The warning names those joints and the k_d that
+    damps them all.
 
     A ringing servo overshoots what the controller commanded, and so its fixtures: with
     ``revolute_kd: 1e-3`` a trocar's port had gone 0.34 mm beyond its 0.1 mm, every tick OK.
