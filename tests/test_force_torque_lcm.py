@@ -268,9 +268,26 @@ def test_a_hand_resting_on_the_handle_is_not_tared():
     valid, fault = sensor_at(plant, config, [(q0, resting, 0.2)], outputs)
     assert valid[0] == 0.0
     assert fault.endswith(
-        "the still reading fx 6.3 N is more than a tare takes (±5 N, input.force.tare_limit): "
-        "a hand on the handle?"
+        "the still reading fx 6.3 N is more than a tare takes (±5 N): a hand on the handle? "
+        "Take it off, or if that is the sensor's own offset or the handle's weight, "
+        "input.force.tare_limit ≥ 6.31 takes it"
     ), fault
+    # Untared, nothing is taken off the readings: the refused mean is no tare.
+    measured, _ = sensor_at(
+        plant, config, [(q0, resting, 0.2)], ("measured_wrench", "user_input_valid")
+    )
+    np.testing.assert_allclose(measured, resting, atol=1e-12)
+    # The hand moves on the handle: the refusal is history, the fault says taring.
+    moving = [(q0, resting, 0.2), (q0, BIAS + [0, 0, 0, 3.0, 1.0, 4.0], 0.2015)]
+    _, fault = sensor_at(plant, config, moving, outputs)
+    assert "more than a tare takes" not in fault and "taring" in fault, fault
+    # A handle's torque: the limit is 0.01 m × tare_limit, and the message says so.
+    heavy = BIAS + [0.0882, 0, 0, 0, 0, 2.9]
+    _, fault = sensor_at(plant, config, [(q0, heavy, 0.2)], outputs)
+    assert "tx 0.0884 N·m is more than a tare takes (±0.05 N·m: tare_limit 5 N × 0.01 m)" in fault
+    assert fault.endswith("input.force.tare_limit ≥ 8.85 takes it"), fault
+    valid, _ = sensor_at(plant, replace(config, tare_limit=8.85), [(q0, heavy, 0.2)], outputs)
+    assert valid[0] == 1.0
     steps = [(q0, resting, 0.2), (q0, BIAS, 0.3)]  # the hand lets go
     measured, user_input, valid = sensor_at(plant, config, steps)
     assert valid[0] == 1.0

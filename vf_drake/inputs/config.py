@@ -49,8 +49,9 @@ class ForceSensorConfig:
             for torques): its zero offset, and the handle's weight unless ``payload_mass``
             takes it off. A larger one is a hand resting on the handle, which tared would drive
             the tool away from the hand once it lets go (20 mm/s for 5 N at the default
-            admittance); the tare begins again. The default, 5 N, allows a handle of 0.5 kg;
-            with the handle's mass given, lower it to the sensor's own offset.
+            admittance); the tare begins again. The default, 5 N (0.05 N·m), allows a handle
+            of 0.5 kg whose centre of mass is within 1 cm of the sensor's origin; with the
+            handle's mass given, lower it to the sensor's own offset.
         dead_band: Forces below this magnitude (N) command no motion; torques below
             dead_band × 0.01 m likewise.
         force_range: Largest force magnitude per axis the sensor reads (N); beyond it the

@@ -17,6 +17,7 @@ before the command reaches the controller.
                    (a real sensor: reading, reading_valid in place of wrench and noise)
 """
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -158,8 +159,8 @@ class ForceSensorReading(LeafSystem):
         if not self._real:  # after robot_state: the simulated sensor's ports keep their order
             self._noise = self.DeclareVectorInputPort("noise", 6)
         # [tare (6); 1 once tared; the readings gathered for it: sum (6), min (6), max (6), count;
-        # 1 if the last still mean was refused (then held in the tare's six, for the fault)].
-        self._tare = self.DeclareDiscreteState(27)
+        # 1 while the last still mean stands refused; that mean (6), for the fault].
+        self._tare = self.DeclareDiscreteState(33)
         self._tare_samples = max(1, round(config.tare_time / period))
         stillness = config.tare_stillness
         self._tare_spread = np.r_[[0.01 * stillness] * 3, [stillness] * 3]
@@ -203,9 +204,12 @@ class ForceSensorReading(LeafSystem):
             if fault:
                 return  # no good reading yet: try again next period
             total, low, high = tare[7:13], tare[13:19], tare[19:25]
-            if tare[25] == 0.0 or np.any(
+            spread = tare[25] > 0.0 and np.any(
                 np.maximum(high, compensated) - np.minimum(low, compensated) > self._tare_spread
-            ):  # the first reading, or they spread: begin again from this one
+            )
+            if spread:
+                tare[26] = 0.0  # a moving hand: the refused still mean is history
+            if tare[25] == 0.0 or spread:  # the first reading, or they spread: begin again
                 total[:], low[:], high[:], tare[25] = 0.0, compensated, compensated, 0.0
             total += compensated
             np.minimum(low, compensated, out=low)
@@ -213,13 +217,13 @@ class ForceSensorReading(LeafSystem):
             tare[25] += 1.0
             if tare[25] < self._tare_samples:
                 return
-            tare[:6] = total / tare[25]
+            mean = total / tare[25]
             # A still push is still: more than a sensor's bias is a hand on the handle, which
             # tared would drive the tool against it once let go. Begin again; the fault says so.
-            tare[26] = float(np.any(np.abs(tare[:6]) > self._tare_limit))
-            if tare[26]:
-                tare[25] = 0.0
+            if np.any(np.abs(mean) > self._tare_limit):
+                tare[25], tare[26], tare[27:33] = 0.0, 1.0, mean
                 return
+            tare[:6], tare[26] = mean, 0.0
         else:  # the simulated hand is off the handle at t = 0: the reading's offset alone
             tare[:6] = self._bias + self._sigma * self._noise.Eval(context)
         tare[6] = 1.0
@@ -262,7 +266,7 @@ class ForceSensorReading(LeafSystem):
                 "readings: hands off the handle)"
             )
             if tare[26]:
-                fault += "; " + _TareLimitFault(tare[:6], self._tare_limit)
+                fault += "; " + _TareLimitFault(tare[27:33], self._tare_limit)
         p_WS = self._sensor.X_WF(self._plant_context).translation()
         p_WC = self._command.X_WF(self._plant_context).translation()
         value.set_value(_Measurement(compensated - tare[:6], R_WS, p_WC - p_WS, not fault, fault))
@@ -323,12 +327,19 @@ def _RangeFault(raw: np.ndarray, limit: np.ndarray) -> str:
 
 
 def _TareLimitFault(mean: np.ndarray, limit: np.ndarray) -> str:
-    """Why a still mean was not taken as the tare: its largest axis against the limit."""
-    i = int(np.argmax(np.abs(mean) / limit))
+    """Why a still mean was not taken as the tare: its largest axis against the limit (forces;
+    torques at 0.01 × the limit), and the ``tare_limit`` that would take it."""
+    over = np.abs(mean) / limit
+    i = int(np.argmax(over))
     name, unit = _AXES[i]
+    scale = "" if i >= 3 else f": tare_limit {limit[3]:g} N × 0.01 m"
+    needed = math.ceil(round(over[i] * limit[3] * 100.0, 6)) / 100.0  # up to 0.01 N
+    if needed * limit[i] / limit[3] < abs(mean[i]):  # the rounding fell short: take the next
+        needed += 0.01
     return (
         f"the still reading {name} {mean[i]:.4g} {unit} is more than a tare takes (±{limit[i]:g} "
-        f"{unit}, input.force.tare_limit): a hand on the handle?"
+        f"{unit}{scale}): a hand on the handle? Take it off, or if that is the sensor's own "
+        f"offset or the handle's weight, input.force.tare_limit ≥ {needed:g} takes it"
     )
 
 
