@@ -366,12 +366,24 @@ def test_slow_at_turns_caps_each_step_along_the_tangent(steady_hand):
     assert np.any(along > 0.98 * limit) and limit.min() < 0.02 * scenario.control_period
 
 
-@pytest.mark.parametrize("value", ["0", "-1", ".nan", "1e9"])
+@pytest.mark.parametrize("value", ["0", "-1", ".nan", "1e9", "1e-9"])
 def test_a_turn_acceleration_out_of_range_is_refused(value):
-    with pytest.raises(ScenarioError, match=r"task.turn_acceleration.*\(0, 1000\] m/s², or .inf"):
+    with pytest.raises(
+        ScenarioError, match=r"task.turn_acceleration.*\[0.001, 1000\] m/s², or .inf"
+    ):
         _scenario(settings=[f"task.turn_acceleration={value}"])
 
 
 def test_no_speed_cap_with_an_infinite_turn_acceleration():
     task, _ = build_task(_scenario(settings=["task.turn_acceleration=.inf"]))
     assert "slow_at_turns" not in [f.name for f in task.phases()[0].fixtures]
+
+
+def test_a_tip_frame_whose_axis_is_not_the_tools_is_refused_when_upright():
+    scenario = _scenario()
+    scenario.task_frames[0].axis = [1.0, 0.0, 0.0]  # sideways: the VF2 could never hold it
+    with pytest.raises(ScenarioError, match=r"'task.upright': the tool tip frame 'tool_tip''s "):
+        build_task(scenario)
+    scenario.task.upright = False
+    task, _ = build_task(scenario)
+    assert "tool_upright" not in [f.name for f in task.phases()[0].fixtures]

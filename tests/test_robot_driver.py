@@ -142,7 +142,9 @@ def test_the_driver_warns_of_a_ringing_servo_as_a_simulation_does(caplog):
     BuildRobotDriver(scenario, plant_mode="kinematic")
     assert "underdamped" not in caplog.text  # a kinematic driver has no servo to ring
     BuildRobotDriver(scenario)
-    assert "plant.pd: prismatic_kd 1 with prismatic_kp 200000 leaves the servo" in caplog.text
+    assert "plant.pd: prismatic_kd 1 with prismatic_kp 200000 leaves the servo underdamped" in (
+        caplog.text
+    )
 
 
 # ------------------------------------------------------- a controller driving the driver

@@ -105,15 +105,16 @@ def test_a_ringing_servo_is_warned_of_with_the_gain_that_damps_it(caplog):
     model = MakeControlModel(scenario)
     said = WarnIfServoRings(model.plant, model.q0, scenario.plant.pd)
     assert len(said) == 1 and said[0].startswith(
-        "plant.pd: revolute_kd 0.001 with revolute_kp 200000 leaves the servo underdamped on "
-        "'joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6', 'joint_7' (damping "
-        "ratio down to 0.00037, on 'joint_2')"
+        "plant.pd: revolute_kd 0.001 with revolute_kp 200000 leaves the servo underdamped: its "
+        "least damped mode has a damping ratio of 0.00035, and the modes below 0.3 move "
+        "'joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6', 'joint_7' most"
     )
+    # The k_d it names (rounded up) damps every mode; 1 % less does not.
     least = float(said[0].rsplit("revolute_kd ≥ ", 1)[1].split()[0])
-    damped = LoadScenario(
-        DIAGRAMS_DIR / "trocar.yaml", settings=[f"plant.pd.revolute_kd={least * 1.01}"]
-    )
-    assert WarnIfServoRings(model.plant, model.q0, damped.plant.pd) == []
+    for kd, warned in ((least, False), (0.99 * least, True)):
+        settings = [f"plant.pd.revolute_kd={kd}"]
+        damped = LoadScenario(DIAGRAMS_DIR / "trocar.yaml", settings=settings)
+        assert bool(WarnIfServoRings(model.plant, model.q0, damped.plant.pd)) == warned, kd
     # A dynamic run says so once, at its start.
     caplog.clear()
     scenario.duration = 0.01

@@ -211,12 +211,20 @@ class PathCurve:
         d = self._d1.vector_values(u).T
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
-    def curvatures(self, u) -> np.ndarray:
-        """The curvature κ = |c' × c''| / |c'|³ (1/m) at many parameters, shape (k,)."""
-        u = np.clip(np.asarray(u, dtype=float).reshape(-1), self.start, self.end)
-        d1 = self._d1.vector_values(u).T
-        d2 = self._d2.vector_values(u).T
-        return np.linalg.norm(np.cross(d1, d2), axis=1) / np.linalg.norm(d1, axis=1) ** 3
+    def turning_rates(self, u) -> np.ndarray:
+        """How fast the tangent turns between consecutive parameters: the angle between the
+        unit tangents at u[i] and u[i+1] over the arc length between them (1/m), shape (k−1,).
+
+        The curvature averaged over each step, so that a turn narrower than the steps is not
+        missed between them, and a degree-1 path's corners (where c'' is zero on either side
+        and the tangent jumps) turn at θ/Δs.
+        """
+        u = np.asarray(u, dtype=float).reshape(-1)
+        t = self.tangents(u)
+        angles = np.arctan2(
+            np.linalg.norm(np.cross(t[:-1], t[1:]), axis=1), np.einsum("ij,ij->i", t[:-1], t[1:])
+        )
+        return angles / np.diff(self.arc_length(u))
 
     def arc_length(self, u):
         """Arc length from the start to u (m); scalar or array like u."""

@@ -607,6 +607,8 @@ class FixtureProgram:
         if kind == "none":
             return None, tol
         fixture = slot.fixture
+        if scale != 1.0 and not fixture.relaxes:
+            scale = 1.0
         d = r.bound_offset
         approach = fixture.recovery == "approach"
         if kind == "interval":

@@ -1,6 +1,7 @@
 """Small systems around the robot: the kinematic robot, servo feedforward, encoder noise."""
 
 import logging
+import math
 
 import numpy as np
 from pydrake.common import RandomDistribution
@@ -120,11 +121,15 @@ MIN_DAMPING_RATIO = 0.3
 
 def WarnIfServoRings(plant, q0, gains) -> list[str]:
     """Logs a warning for each joint type (prismatic, revolute) whose PD servo ``gains`` leave
-    one-degree-of-freedom joints underdamped at q0: ζ = (k_d + b) / (2 √(k_p m)) <
-    :data:`MIN_DAMPING_RATIO`, with m the joint's diagonal of the mass matrix at q0 (kg or
-    kg·m²; the rotor's reflected inertia is in it) and b its viscous damping (the feedforward
-    cancels b v_d, so b damps v − v_d too). The warning names those joints and the k_d that
-    damps them all.
+    the robot's one-degree-of-freedom joints of that type underdamped at q0.
+
+    The damping ratio is the modes': ζ = −Re λ / |λ| of the eigenvalues λ of
+    M q̈ + (k_d + B) q̇ + k_p q = 0, with M those joints' block of the mass matrix at q0 (the
+    rotors' reflected inertia is in it) and B their viscous damping (the feedforward cancels
+    B v_d, so B damps v − v_d too): an arm's joints share their inertia, and its least damped
+    mode is less damped than any one joint alone would be. A mode below
+    :data:`MIN_DAMPING_RATIO` is warned of, with the joints it moves most and the least k_d
+    (rounded up) that damps every mode.
 
     A ringing servo overshoots what the controller commanded, and so its fixtures: with
     ``revolute_kd: 1e-3`` a trocar's port had gone 0.34 mm beyond its 0.1 mm, every tick OK.
@@ -140,32 +145,75 @@ def WarnIfServoRings(plant, q0, gains) -> list[str]:
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q0)
     M = plant.CalcMassMatrix(context)
-    rings = {}  # joint type → [(ζ, joint name, the k_d that gives MIN_DAMPING_RATIO)]
+    joints = {}  # joint type → [(velocity index, joint name, its viscous damping)]
     for i in range(plant.num_joints()):
         joint = plant.get_joint(JointIndex(i))
-        if joint.num_velocities() != 1:
-            continue
-        kind = "prismatic" if joint.type_name() == "prismatic" else "revolute"
-        kp, kd = getattr(gains, f"{kind}_kp"), getattr(gains, f"{kind}_kd")
-        m = float(M[joint.velocity_start(), joint.velocity_start()])
-        b = float(joint.default_damping_vector()[0])
-        zeta = (kd + b) / (2.0 * np.sqrt(kp * m))
-        if zeta < MIN_DAMPING_RATIO:
-            least = 2.0 * MIN_DAMPING_RATIO * np.sqrt(kp * m) - b
-            rings.setdefault(kind, []).append((zeta, joint.name(), least))
+        if joint.num_velocities() == 1:
+            kind = "prismatic" if joint.type_name() == "prismatic" else "revolute"
+            entry = (
+                joint.velocity_start(),
+                joint.name(),
+                float(joint.default_damping_vector()[0]),
+            )
+            joints.setdefault(kind, []).append(entry)
     said = []
-    for kind, joints in rings.items():
-        zeta, name, _ = min(joints)
-        names = ", ".join(f"'{j[1]}'" for j in joints)
+    for kind, entries in joints.items():
+        index = [e[0] for e in entries]
+        block, b = M[np.ix_(index, index)], np.array([e[2] for e in entries])
+        kp, kd = getattr(gains, f"{kind}_kp"), getattr(gains, f"{kind}_kd")
+        zeta, ringing = _ModeDamping(block, kp, kd + b)
+        if zeta >= MIN_DAMPING_RATIO:
+            continue
+        least = _RoundedUp(_LeastDamping(block, kp, kd, b))
+        names = ", ".join(f"'{entries[k][1]}'" for k in ringing)
         said.append(
-            f"plant.pd: {kind}_kd {getattr(gains, f'{kind}_kd'):g} with {kind}_kp "
-            f"{getattr(gains, f'{kind}_kp'):g} leaves the servo underdamped on {names} "
-            f"(damping ratio down to {zeta:.2g}, on '{name}'): it rings and overshoots the "
-            f"commands, and with them the fixtures; {kind}_kd ≥ "
-            f"{max(j[2] for j in joints):.3g} gives each ζ ≥ {MIN_DAMPING_RATIO:g}"
+            f"plant.pd: {kind}_kd {kd:g} with {kind}_kp {kp:g} leaves the servo underdamped: "
+            f"its least damped mode has a damping ratio of {zeta:.2g}, and the modes below "
+            f"{MIN_DAMPING_RATIO:g} move {names} most; it rings and overshoots the commands, "
+            f"and with them the fixtures; {kind}_kd ≥ {least:g} gives every mode "
+            f"ζ ≥ {MIN_DAMPING_RATIO:g}"
         )
         _log.warning("%s", said[-1])
     return said
+
+
+def _ModeDamping(M, kp: float, damping) -> tuple[float, list[int]]:
+    """(the least damping ratio of M q̈ + diag(damping) q̇ + kp q = 0, the joints — indices into
+    M — that the modes below :data:`MIN_DAMPING_RATIO` move most, in order); (inf, []) for a
+    model whose modes cannot be computed (a singular or absurd mass matrix: its run says so)."""
+    n = len(M)
+    with np.errstate(all="ignore"):
+        try:
+            M_inv = np.linalg.inv(M)
+            A = np.block([[np.zeros((n, n)), np.eye(n)], [-kp * M_inv, -M_inv * damping]])
+            eigenvalues, vectors = np.linalg.eig(A)
+        except np.linalg.LinAlgError:
+            return math.inf, []
+        zeta = -eigenvalues.real / np.abs(eigenvalues)
+    if not np.all(np.isfinite(zeta)):
+        return math.inf, []
+    ringing = np.flatnonzero(zeta < MIN_DAMPING_RATIO)
+    return float(zeta.min()), sorted({int(np.argmax(np.abs(vectors[:n, k]))) for k in ringing})
+
+
+def _LeastDamping(M, kp: float, kd: float, b) -> float:
+    """The least k_d ≥ ``kd`` that puts every mode at :data:`MIN_DAMPING_RATIO` or above
+    (bisection: more k_d damps every mode more)."""
+    lo, hi = kd, max(kd, 1e-12) * 2.0
+    for _ in range(400):  # doublings: from 1e-12 past any real gain
+        if _ModeDamping(M, kp, hi + b)[0] >= MIN_DAMPING_RATIO:
+            break
+        lo, hi = hi, hi * 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _ModeDamping(M, kp, mid + b)[0] < MIN_DAMPING_RATIO else (lo, mid)
+    return hi
+
+
+def _RoundedUp(value: float, digits: int = 3) -> float:
+    """``value`` > 0 rounded up to ``digits`` significant digits."""
+    step = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
+    return math.ceil(value / step) * step
 
 
 def WarnIfNoiseDrifts(problem, q0, std: float, period: float) -> list[str]:

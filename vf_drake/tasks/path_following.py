@@ -28,6 +28,7 @@ from vf_drake.checks import positive, task_frame, vector
 from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import MaintainDirection, MoveAlongLine, SlowAtTurns, StayOnPoint
+from vf_drake.fixtures.base import DEFAULT_CAPTURE
 from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
@@ -113,9 +114,12 @@ class PathFollowingTask:
         positive(fail, "task.turn_window", self.turn_window, upper=0.1)
         a = self.turn_acceleration
         if a != math.inf and (
-            isinstance(a, bool) or not (isinstance(a, (int, float)) and 0 < a <= 1e3)
+            isinstance(a, bool) or not (isinstance(a, (int, float)) and 1e-3 <= a <= 1e3)
         ):
-            fail("task.turn_acceleration", f"must be in (0, 1000] m/s², or .inf: no cap; got {a}")
+            fail(
+                "task.turn_acceleration",
+                f"must be in [0.001, 1000] m/s², or .inf: no cap; got {a}",
+            )
 
 
 class PathFollowing(Task):
@@ -151,6 +155,8 @@ class PathFollowing(Task):
             self.curve.sample_parameters[self.vertex_indices[1:-1]]
         )
         self.turn_angles = turn_angles(self.vertices_W)
+        #: The tilt (rad) the two VF3 allow across the path, each frame ε₃ off its line.
+        self.tilt_tolerance = math.atan(2.0 * config.tolerance / config.shaft_offset)
         self._check_start(context)
 
         self.tip_line = CurveLine(self.curve)
@@ -161,8 +167,6 @@ class PathFollowing(Task):
         # Listed before the shaft's: the shaft's line reads the tip's closest point of the tick.
         self._tip_on_c1 = MoveAlongLine("tip_on_c1", self.tip, self.tip_line, **options)
         self._shaft_on_c2 = MoveAlongLine("shaft_on_c2", self.shaft, self.shaft_line, **options)
-        #: The tilt (rad) the two VF3 allow across the path, each frame ε₃ off its line.
-        self.tilt_tolerance = math.atan(2.0 * config.tolerance / config.shaft_offset)
         self._upright = MaintainDirection(
             "tool_upright",
             self.tip,
@@ -193,6 +197,16 @@ class PathFollowing(Task):
         CheckStartOnPath(
             self.curve, tip, field="task.vertices", fix="the phantom or the vertices", digits=4
         )
+        if self.config.upright:
+            axis = context.kinematics(self.tip).axis_W
+            tilt = math.degrees(math.acos(min(max(float(-axis @ self.normal_W), -1.0), 1.0)))
+            if tilt > math.degrees(DEFAULT_CAPTURE["rotation"]):
+                raise ScenarioError(
+                    f"field 'task.upright': the tool tip frame '{self.tip.name}''s axis starts "
+                    f"{tilt:.3g}° from the plate's inward normal, which the task holds it along "
+                    f"(within {math.degrees(self.tilt_tolerance):.2g}°); point the frame's axis "
+                    "along the tool, toward the tip, or set task.upright: false"
+                )
 
     # ------------------------------------------------------------------ control
 
