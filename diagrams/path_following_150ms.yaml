@@ -37,7 +37,7 @@ task: !PathFollowingTask
   stop_distance: 0.002            # the surgeon slows down over the last 2 mm
   end_threshold: 5.0e-4           # then, 0.5 mm from the end, the tool is held there (VF1)
   turn_window: 0.003
-  upright: true                   # VF2 also keeps the tool along the normal (false: VF3 only)
+  upright: true                   # VF2 also keeps the tool along the normal (false: no VF2)
   turn_acceleration: 1.0          # the tip slows at turns: ≤ 1 m/s² (.inf: no cap)
 surgeon:
   wobble: 0.3                     # lateral wobble, 30 % of the push speed, at 0.5 Hz

@@ -1,6 +1,7 @@
 # Application 1 (§22.4.1) on the 7-DoF serial arm (iiwa-14 kinematics): the same path-following
 # task as diagrams/path_following.yaml — the tip on C1, a shaft point 50 mm up the tool on
-# C2 = C1 + 50 mm along the plate's normal (VF3 on each, ε3 = 0.1 mm) — on a robot with no
+# C2 = C1 + 50 mm along the plate's normal (VF3 on each, ε3 = 0.1 mm; VF2 keeps the tool along
+# the normal, and the tip slows at the turns) — on a robot with no
 # Cartesian stage: every motion of the tip is a combination of seven revolute joints.
 #   vf-drake simulate diagrams/path_following_serial_arm.yaml --plant dynamic --trials 5 --metrics m.json
 description: Path following along a b-spline (VF3 on tip and shaft, VF2 upright), 7-DoF serial arm
@@ -48,7 +49,7 @@ task: !PathFollowingTask
   stop_distance: 0.002            # the surgeon slows down over the last 2 mm
   end_threshold: 5.0e-4           # then, 0.5 mm from the end, the tool is held there (VF1)
   turn_window: 0.003
-  upright: true                   # VF2 also keeps the tool along the normal (false: VF3 only)
+  upright: true                   # VF2 also keeps the tool along the normal (false: no VF2)
   turn_acceleration: 1.0          # the tip slows at turns: ≤ 1 m/s² (.inf: no cap)
 surgeon:
   wobble: 0.3                     # lateral wobble, 30 % of the push speed, at 0.5 Hz

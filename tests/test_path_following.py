@@ -315,10 +315,10 @@ def test_figures_are_written(runs, tmp_path):
 @pytest.mark.parametrize("upright", [True, False])
 def test_upright_keeps_a_fast_push_within_eps3_at_the_first_turn(upright):
     # At 50 mm/s (the Steady Hand's stage speed) the two VF3 alone let the tool tilt along the
-    # path, and the 90° turn turns that tilt into an error across the new tangent.
-    scenario = _scenario(
-        duration=0.6, settings=["task.push_speed=0.05", f"task.upright={upright}"]
-    )
+    # path, and the 90° turn turns that tilt into an error across the new tangent (no speed
+    # cap here: the VF2's effect alone).
+    settings = ["task.push_speed=0.05", f"task.upright={upright}", "task.turn_acceleration=.inf"]
+    scenario = _scenario(duration=0.6, settings=settings)
     scenario.plant.mode = "kinematic"
     result = RunScenario(scenario, progress=False)
     errors = result.metrics["errors"]
@@ -331,6 +331,23 @@ def test_upright_keeps_a_fast_push_within_eps3_at_the_first_turn(upright):
     else:
         assert "fixture.tool_upright" not in errors
         assert errors["fixture.shaft_on_c2"]["max"] > 2 * EPS3 * 1e3
+
+
+def test_without_the_vf2_the_shaft_point_is_capped_as_the_tip():
+    # Else the shaft ran ahead of a capped tip: at 50 mm/s the tool tilted 2.1° and the shaft
+    # went 1.7 mm beyond ε₃, against 0.5 mm with no cap at all.
+    scenario = _scenario(duration=2.0, settings=["task.push_speed=0.05", "task.upright=false"])
+    task, _ = build_task(scenario)
+    caps = [f for f in task.phases()[0].fixtures if type(f).__name__ == "SlowAtTurns"]
+    assert [(f.name, f.frame.name) for f in caps] == [
+        ("slow_at_turns", "tool_tip"),
+        ("shaft_slow_at_turns", "tool_shaft"),
+    ]
+    assert all(f.line is task.tip_line for f in caps)
+    scenario.plant.mode = "kinematic"
+    errors = RunScenario(scenario, progress=False).metrics["errors"]
+    assert errors["tool_perpendicular_error"]["max"] < 0.7  # deg: the VF3 alone's 0.47–0.58°
+    assert errors["fixture.shaft_on_c2"]["max"] < 0.5  # mm: the VF3 alone's 0.38–0.39
 
 
 @pytest.mark.parametrize("capped", [True, False])

@@ -120,7 +120,8 @@ class _TickTerms(NamedTuple):
     Attributes:
         rows: The fixtures' :class:`FixtureRows`, in the program's order.
         radii: Each slot's ``(bound, tolerance)`` (:meth:`FixtureProgram._bound_radius`).
-        tolerance_scale: The factor on every tolerance (> 1 while the user relaxes).
+        tolerance_scale: The factor on every tolerance (> 1 while the user relaxes; not on a
+            fixture that does not relax, ``Fixture.relaxes``).
         unit: The program's unit of motion, ``SPEED_SCALE · h`` (m).
         M, t: The objective's rows (k_o, n) and target (k_o,), each scaled by √w.
         tt: t·t.
@@ -308,7 +309,8 @@ class FixtureProgram:
             rows: One :class:`FixtureRows` per fixture, in the constructor's order.
             q: The measured joint positions (rad or m), shape (n,).
             period: The control period h (s).
-            tolerance_scale: Factor on every fixture tolerance (> 1 only while the user
+            tolerance_scale: Factor on every fixture tolerance but a speed cap's
+                (``Fixture.relaxes``; > 1 only while the user
                 relaxes the constraints).
 
         Returns:

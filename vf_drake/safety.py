@@ -74,7 +74,8 @@ class SafetyLimits:
         max_residual_ratio: Hold if the objective residual exceeds this multiple of the residual
             of standing still, ‖M Δq − t‖ > ratio · ‖t‖ (+ 1e-9). Δq = 0 is always a candidate,
             so an optimal step has ratio ≤ 1; more means the solution is wrong. 1.0 by default.
-        relax_scale: The factor on every fixture's tolerance while the user holds the relax
+        relax_scale: The factor on every fixture's tolerance (not a speed cap's:
+            ``Fixture.relaxes``) while the user holds the relax
             action. 10 by default.
         late_tick_factor: A tick later than this many control periods after the previous one
             holds (the loop overran). 1.5 by default.

@@ -45,13 +45,13 @@ class ForceSensorConfig:
             invalid until then): one spike, or a hand moving on the handle, is not tared.
         tare_time: How long a real sensor's readings are averaged for the tare (s).
         tare_stillness: How far (N; N·m × 0.01 m for torques) those readings may spread.
-        tare_limit: The largest still mean a real sensor's tare takes, per axis (N; N·m × 0.01 m
-            for torques): its zero offset, and the handle's weight unless ``payload_mass``
-            takes it off. A larger one is a hand resting on the handle, which tared would drive
-            the tool away from the hand once it lets go (20 mm/s for 5 N at the default
-            admittance); the tare begins again. The default, 5 N (0.05 N·m), allows a handle
-            of 0.5 kg whose centre of mass is within 1 cm of the sensor's origin; with the
-            handle's mass given, lower it to the sensor's own offset.
+        tare_limit: The largest still mean a real sensor's tare takes, per axis (N; for
+            torques, tare_limit × 0.01 m, in N·m): its zero offset, and the handle's weight
+            unless ``payload_mass`` takes it off. A larger one is a hand resting on the handle,
+            which, tared, would drive the tool back against the hand once it lets go (20 mm/s
+            for 5 N at the default admittance); the tare begins again. The default, 5 N
+            (0.05 N·m), allows a handle of 0.5 kg whose centre of mass is within 1 cm of the
+            sensor's origin; with the handle's mass given, lower it to the sensor's own offset.
         dead_band: Forces below this magnitude (N) command no motion; torques below
             dead_band × 0.01 m likewise.
         force_range: Largest force magnitude per axis the sensor reads (N); beyond it the

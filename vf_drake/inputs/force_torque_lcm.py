@@ -9,7 +9,8 @@ sensor's own axes, as the sensor reads them (bias, noise, the handle's weight an
 :class:`LcmForceTorqueReceiver` turns the latest message into the
 :class:`~vf_drake.inputs.force_sensor.ForceSensor`'s ``reading`` and ``reading_valid``; the
 sensor then takes off the payload's weight and the tare (the mean of its first ``tare_time`` of
-good readings, within ``tare_stillness`` of each other) and maps the rest through the
+good readings, within ``tare_stillness`` of each other, and within ``tare_limit``: a hand
+resting on the handle is no tare) and maps the rest through the
 admittance, as for the simulated sensor. A reading that is missing, stale (no new timestamp for
 ``timeout``), not finite or beyond the sensor's range makes the input invalid, and the
 controller holds (``INPUT_INVALID``) until good readings come again.

@@ -8,11 +8,13 @@ tick, x_p,t^cl is the point of C₁ closest to the tip and x_p,s^cl its projecti
 holds each frame within ε₃ of the tangent line at its point. The two VF3 hold the tool
 perpendicular across the path only: along the tangent the shaft point is free, so the tool may
 tilt forward, and at a turn that tilt becomes an error across the new tangent (on the kinematic
-plant at 50 mm/s, 0.28 mm on the shaft). So by default a VF2 also holds the tool axis along −n̂
-within the tilt the two VF3 allow across the path, atan(2ε₃ / shaft_offset); ``upright:
-false`` leaves the paper's two VF3 alone. Once the tip is within
-``end_threshold`` of C₁'s end, a second phase holds the tool there, perpendicular (VF1 on
-both frames), so that the hand's drift does not carry it past the end along the last tangent.
+plant at 50 mm/s with no speed cap, the shaft 0.28 mm beyond ε₃). So by default a VF2 also holds
+the tool axis along −n̂ within the tilt the two VF3 allow across the path,
+atan(2ε₃ / shaft_offset); ``upright: false`` drops it (the paper's two VF3). A speed cap,
+:class:`~vf_drake.fixtures.SlowAtTurns`, slows the tip at the turns for a servo that lags.
+Once the tip is within ``end_threshold`` of C₁'s end, a second phase holds the tool there,
+perpendicular (VF1 on both frames), so that the hand's drift does not carry it past the end
+along the last tangent.
 
 The paper measured a tip error of 0.32 ± 0.19 mm (five trials, Optotrak, ~150 ms loop),
 largest at the sharp turns, and smaller turn errors with shorter loops (Fig. 22.6: 150 ms
@@ -72,7 +74,9 @@ class PathFollowingTask:
             as "at the turn" for ``turn_path_error`` (m).
         upright: Also hold the tool axis along −n̂ (VF2, ``tool_upright``) within
             :attr:`PathFollowing.tilt_tolerance` (rad), so that the tool cannot tilt along the
-            path either; false: the paper's two VF3 alone.
+            path either; false: no VF2 (the paper's two VF3, and the speed cap on the shaft
+            point as well as on the tip, so that the shaft does not run ahead of a capped
+            tip).
         turn_acceleration: Cap the tip's speed along C₁ so that it turns and brakes with at
             most this acceleration (m/s², :class:`~vf_drake.fixtures.SlowAtTurns`,
             ``slow_at_turns``), for a servo that lags a turning set-point; ``.inf``: no cap.
@@ -126,7 +130,8 @@ class PathFollowing(Task):
     """VF3 on the tip along C₁ and VF3 on a shaft point along C₂ = C₁ + shaft_offset · n̂,
     and (``upright``) VF2 on the tool axis along −n̂.
 
-    Phases: ``follow_path`` (the two VF3 and the VF2), until the tip is within
+    Phases: ``follow_path`` (the two VF3, the VF2 if ``upright``, and the speed caps unless
+    ``turn_acceleration`` is .inf), until the tip is within
     ``end_threshold`` of C₁'s end; then ``hold_at_end`` (VF1 on the tip at the end and on the
     shaft point above it).
     """
@@ -174,11 +179,20 @@ class PathFollowing(Task):
             tolerance=self.tilt_tolerance,
             representation=config.representation,
         )
-        self._slow_at_turns = None
+        # The speed caps: the tip's, and without the VF2 the shaft point's too (along the same
+        # tangent), or the shaft would run ahead of a capped tip and tilt the tool forward.
+        self._slow_at_turns = []
         if config.turn_acceleration != math.inf:
-            self._slow_at_turns = SlowAtTurns(
-                "slow_at_turns", self.tip, self.tip_line, acceleration=config.turn_acceleration
-            )
+            frames = [self.tip] if config.upright else [self.tip, self.shaft]
+            self._slow_at_turns = [
+                SlowAtTurns(
+                    "slow_at_turns" if frame is self.tip else "shaft_slow_at_turns",
+                    frame,
+                    self.tip_line,
+                    acceleration=config.turn_acceleration,
+                )
+                for frame in frames
+            ]
         self._tip_at_end = StayOnPoint("tip_at_end", self.tip, self.end_W, **options)
         # Held, the tool must not tilt either: with the tip pinned the hand's drift would.
         self._shaft_at_end = StayOnPoint(
@@ -212,12 +226,11 @@ class PathFollowing(Task):
 
     def phases(self):
         upright = [self._upright] if self.config.upright else []
-        slow = [self._slow_at_turns] if self._slow_at_turns is not None else []
         return [
             Phase(
                 "follow_path",
-                # slow_at_turns reads the tip's closest point of the tick: after tip_on_c1.
-                [self._tip_on_c1, self._shaft_on_c2, *upright, *slow],
+                # The speed caps read the tip's closest point of the tick: after tip_on_c1.
+                [self._tip_on_c1, self._shaft_on_c2, *upright, *self._slow_at_turns],
                 goals=[Goal(self._tip_at_end, self.config.end_threshold)],
             ),
             Phase("hold_at_end", [self._tip_at_end, self._shaft_at_end]),
