@@ -31,6 +31,7 @@ from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_sam
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import MaintainDirection, MoveAlongLine, SlowAtTurns, StayOnPoint
 from vf_drake.fixtures.base import DEFAULT_CAPTURE
+from vf_drake.fixtures.slow_at_turns import MIN_ACCELERATION
 from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
@@ -116,13 +117,13 @@ class PathFollowingTask:
         positive(fail, "task.shaft_offset", self.shaft_offset, upper=1.0)
         CheckPathSettings(fail, self)
         positive(fail, "task.turn_window", self.turn_window, upper=0.1)
-        a = self.turn_acceleration
+        a, least = self.turn_acceleration, MIN_ACCELERATION
         if a != math.inf and (
-            isinstance(a, bool) or not (isinstance(a, (int, float)) and 1e-3 <= a <= 1e3)
+            isinstance(a, bool) or not (isinstance(a, (int, float)) and least <= a <= 1e3)
         ):
             fail(
                 "task.turn_acceleration",
-                f"must be in [0.001, 1000] m/s², or .inf: no cap; got {a}",
+                f"must be in [{least:g}, 1000] m/s², or .inf: no cap; got {a}",
             )
 
 
@@ -131,9 +132,8 @@ class PathFollowing(Task):
     and (``upright``) VF2 on the tool axis along −n̂.
 
     Phases: ``follow_path`` (the two VF3, the VF2 if ``upright``, and the speed caps unless
-    ``turn_acceleration`` is .inf), until the tip is within
-    ``end_threshold`` of C₁'s end; then ``hold_at_end`` (VF1 on the tip at the end and on the
-    shaft point above it).
+    ``turn_acceleration`` is .inf), until the tip is within ``end_threshold`` of C₁'s end;
+    then ``hold_at_end`` (VF1 on the tip at the end and on the shaft point above it).
     """
 
     config_type = PathFollowingTask
