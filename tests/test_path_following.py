@@ -236,7 +236,12 @@ def _bad(**changes):
         (
             {"shaft_offset": 0.03},
             "field 'task.shaft_offset': 0.03 m, but the task frames 'tool_tip' and "
-            "'tool_shaft' are 0.05 m apart",
+            "'tool_shaft' are 0.05 m apart (more than task.tolerance, 0.0001 m, off)",
+        ),
+        (  # 0.5 mm off: the shaft's VF3 would start, and stay, beyond its 0.1 mm
+            {"shaft_offset": 0.0505},
+            "field 'task.shaft_offset': 0.0505 m, but the task frames 'tool_tip' and "
+            "'tool_shaft' are 0.05 m apart (more than task.tolerance, 0.0001 m, off)",
         ),
         (
             {"vertices": [[0.01, 0.0], [0.02, 0.0], [0.02, 0.01]]},

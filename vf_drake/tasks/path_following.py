@@ -203,10 +203,13 @@ class PathFollowing(Task):
         tip = context.kinematics(self.tip).p_WF
         shaft = context.kinematics(self.shaft).p_WF
         apart = float(np.linalg.norm(shaft - tip))
-        if abs(apart - self.config.shaft_offset) > 1e-3:
+        # C₂ is C₁ raised by shaft_offset: a shaft point off by more than ε₃ starts (and stays)
+        # beyond its VF3's tolerance.
+        if abs(apart - self.config.shaft_offset) > self.config.tolerance:
             raise ScenarioError(
                 f"field 'task.shaft_offset': {self.config.shaft_offset:g} m, but the task frames "
-                f"'{self.tip.name}' and '{self.shaft.name}' are {apart:.4g} m apart"
+                f"'{self.tip.name}' and '{self.shaft.name}' are {apart:.6g} m apart (more than "
+                f"task.tolerance, {self.config.tolerance:g} m, off)"
             )
         CheckStartOnPath(
             self.curve, tip, field="task.vertices", fix="the phantom or the vertices", digits=4
