@@ -372,13 +372,8 @@ def _AddServo(builder, plant, instance, command_port, gains) -> None:
     if not actuators:
         return
     for actuator in actuators:
-        prismatic = actuator.joint().type_name() == "prismatic"
-        actuator.set_controller_gains(
-            PdControllerGains(
-                p=gains.prismatic_kp if prismatic else gains.revolute_kp,
-                d=gains.prismatic_kd if prismatic else gains.revolute_kd,
-            )
-        )
+        _, kp, kd = gains.of(actuator.joint())
+        actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
     selector = plant.MakeStateSelectorMatrix([a.joint().index() for a in actuators])
     name = plant.GetModelInstanceName(instance)
     pick = builder.AddNamedSystem(f"servo_setpoint.{name}", MatrixGain(selector))

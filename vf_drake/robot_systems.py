@@ -146,10 +146,12 @@ def WarnIfServoRings(plant, q0, gains) -> list[str]:
     plant.SetPositions(context, q0)
     M = plant.CalcMassMatrix(context)
     joints = {}  # joint type → [(velocity index, joint name, its viscous damping)]
+    servo = {}  # joint type → (k_p, k_d)
     for i in range(plant.num_joints()):
         joint = plant.get_joint(JointIndex(i))
         if joint.num_velocities() == 1:
-            kind = "prismatic" if joint.type_name() == "prismatic" else "revolute"
+            kind, kp, kd = gains.of(joint)
+            servo[kind] = kp, kd
             entry = (
                 joint.velocity_start(),
                 joint.name(),
@@ -160,7 +162,7 @@ def WarnIfServoRings(plant, q0, gains) -> list[str]:
     for kind, entries in joints.items():
         index = [e[0] for e in entries]
         block, b = M[np.ix_(index, index)], np.array([e[2] for e in entries])
-        kp, kd = getattr(gains, f"{kind}_kp"), getattr(gains, f"{kind}_kd")
+        kp, kd = servo[kind]
         zeta, ringing = _ModeDamping(block, kp, kd + b)
         if zeta >= MIN_DAMPING_RATIO:
             continue

@@ -117,6 +117,12 @@ class PdGains:
     revolute_kp: float = 2.0e3
     revolute_kd: float = 40.0
 
+    def of(self, joint) -> tuple[str, float, float]:
+        """(the gains' joint type, k_p, k_d) for a plant joint: ``prismatic`` for a prismatic
+        one, ``revolute`` for any other (the servo and its damping check read them so)."""
+        kind = "prismatic" if joint.type_name() == "prismatic" else "revolute"
+        return kind, getattr(self, f"{kind}_kp"), getattr(self, f"{kind}_kd")
+
 
 @dataclass
 class PlantConfig:
