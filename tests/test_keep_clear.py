@@ -196,6 +196,19 @@ def test_default_forbidden_set_is_the_environment(wall_scene):
     assert env.robot_bodies == ["tool"]
 
 
+def test_bodies_may_be_given_as_the_plants_body_objects(wall_scene):
+    _, plant, _ = wall_scene
+    walls = KeepClear(
+        "walls",
+        plant,
+        [plant.GetBodyByName("tool")],
+        [plant.GetBodyByName("wall")],
+        min_distance=1e-3,
+    )
+    assert walls.robot_bodies == ["tool"]
+    assert walls.forbidden_bodies == ["wall"]
+
+
 def test_errors_name_the_problem(wall_scene):
     _, plant, _ = wall_scene
     with pytest.raises(

@@ -124,9 +124,8 @@ def BuildKeepClear(config: KeepClearConfig, plant, scene, *, field_name: str) ->
             for name in config.forbidden:
                 if name in scene.phantoms:
                     forbidden += _scoped_bodies(plant, scene.phantoms[name])
-                else:  # checked here, so that the message names this entry's key
-                    _find_bodies(plant, config.name, "forbidden", [name])
-                    forbidden.append(name)
+                else:  # looked up here, so that the message names this entry's key
+                    forbidden += _find_bodies(plant, config.name, "forbidden", [name])
         return KeepClear(
             config.name,
             plant,
