@@ -65,7 +65,8 @@ def test_keep_clear_entry_stops_the_tool_at_d_min(mode):
     # Its metric is in mm as the task's own fixtures' are (found on the controller, not the task).
     assert result.metrics["errors"]["fixture.plate_clear"]["unit"] == "mm"
     assert result.metrics["errors"]["fixture.plate_clear"]["max"] <= slack * 1e3
-    assert log.meta["fixture_units"] == ["mm", "mm"]  # push, plate_clear: for plots of the log
+    # For plots of the log: push is a FollowInput, with no error of its own to plot.
+    assert log.meta["fixture_units"] == [None, "mm"]
 
 
 def test_without_the_entry_the_tool_goes_through_the_plate():

@@ -150,6 +150,7 @@ def test_short_kinematic_run_stays_within_eps3_and_reports_the_metrics(runs):
     assert errors["fixture.shaft_on_c2"]["max"] <= EPS3 * 1e3
     assert errors["tool_perpendicular_error"]["max"] < 0.5
     assert errors["tracking_lag"]["max"] == 0.0  # a kinematic robot is its command
+    assert "fixture.slow_at_turns" not in errors  # a speed cap: no error of its own
     # 4 s at 5 mm/s along a 67 mm path, less the aim error and the drift.
     assert values["path_progress"]["unit"] == "fraction"
     assert 0.25 < values["path_progress"]["mean"] < 0.35
@@ -364,7 +365,8 @@ def test_slow_at_turns_keeps_a_fast_push_within_eps3_on_the_dynamic_plant(capped
     result = RunScenario(_scenario(duration=1.4, settings=settings), progress=False)
     errors = result.metrics["errors"]
     assert result.metrics["values"]["path_progress"]["mean"] > 54 / 67  # past the last turn
-    assert ("fixture.slow_at_turns" in errors) == capped
+    names = result.logs[0].meta["fixtures"]
+    assert ("slow_at_turns" in names) == capped
     if capped:
         assert errors["tip_path_error"]["max"] <= EPS3 * 1e3
     else:

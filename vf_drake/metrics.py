@@ -69,6 +69,8 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
             if fixture is None:  # a log of another task's fixture: its size in SI units
                 series[f"fixture.{name}"] = Series(np.abs(column), "m or rad")
                 continue
+            if not fixture.has_error:
+                continue
             scale, unit = fixture.error_unit
             series[f"fixture.{name}"] = Series(fixture.error_size(column) * scale, unit)
             excesses.setdefault(name, []).append((*_Excess(fixture, logged, slack), column.size))

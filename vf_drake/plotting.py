@@ -23,10 +23,13 @@ def plot_fixture_errors(logs, path) -> None:
     in the unit the log names for it (SI for a log that names none)."""
     names = logs[0].meta.get("fixtures", [])
     units = logs[0].meta.get("fixture_units", [])
-    fig, axes = plt.subplots(max(len(names), 1), 1, figsize=(7, 1.8 * max(len(names), 1) + 0.6))
+    units = [units[i] if i < len(units) else "m or rad" for i in range(len(names))]
+    shown = [i for i, unit in enumerate(units) if unit is not None]  # None: no error of its own
+    count = max(len(shown), 1)
+    fig, axes = plt.subplots(count, 1, figsize=(7, 1.8 * count + 0.6))
     axes = np.atleast_1d(axes)
-    for i, (ax, name) in enumerate(zip(axes, names)):
-        unit = units[i] if i < len(units) else "m or rad"
+    for ax, i in zip(axes, shown):
+        name, unit = names[i], units[i]
         scale = ERROR_UNITS.get(unit, 1.0)  # the log's meta["fixture_units"], from SI
         for log in logs:
             ax.plot(log.t, log.fixture_errors[:, i] * scale, lw=0.8)

@@ -372,7 +372,9 @@ def _ExtractLog(sim, context, scenario, seed) -> TrialLog:
         "plant_mode": scenario.plant.mode,
         "fixtures": controller.fixture_names(),
         # Each fixture error's display unit ("mm" from m, "deg" from rad), for plots of the log.
-        "fixture_units": [f.error_unit[1] for f in controller.problem.fixtures],
+        "fixture_units": [  # None: no error of its own (not plotted)
+            f.error_unit[1] if f.has_error else None for f in controller.problem.fixtures
+        ],
         "joints": joint_names(sim.model.plant),
         "phases": [p.name for p in sim.task.phases()],
         # Why it held: the first report of each status other than OK (reason, t, message).
