@@ -18,7 +18,7 @@ from vf_drake import (
     VirtualFixtureProblem,
 )
 from vf_drake.fixtures import FixtureRows
-from vf_drake.fixtures.base import Fixture
+from vf_drake.fixtures.base import RECOVERY_SHARE, Fixture
 from vf_drake.program import SOLVERS
 
 from mixed_arm import Q0
@@ -192,7 +192,8 @@ class _TwoFloors(Fixture):  # two one-sided rows, e ≥ 0
 
 @pytest.mark.parametrize("approach_time", [0.0, 10 * H])
 def test_a_damped_approach_acts_row_by_row_beside_a_row_that_recovers(tip, approach_time):
-    """Row 0 is 0.1 mm outside (it may not get further out), row 1 is 1 mm inside and pushed
+    """Row 0 is 0.1 mm outside (it closes in by half a tick's correction), row 1 is 1 mm inside
+    and pushed
     toward its limit at 2 mm a tick: hard, it goes to the limit; damped (τ = 10 h), it closes a
     tenth of its gap — although the other row is recovering."""
     floors = _TwoFloors("floors", tip, tolerance=0.0, approach_time=approach_time)
@@ -203,7 +204,8 @@ def test_a_damped_approach_acts_row_by_row_beside_a_row_that_recovers(tip, appro
     )
     report = program.Solve([rows], np.zeros(2), H)
     assert report.status == Status.OK, report.message
-    assert report.dq[0] == pytest.approx(0.0, abs=1e-9)  # row 0: no further out
+    closing = RECOVERY_SHARE * floors.correction_speed * H  # row 0: 5 µm back in, not out
+    assert report.dq[0] == pytest.approx(closing, abs=1e-9)
     expected = -1e-4 if approach_time else -1e-3  # row 1: 1 − h/τ of its gap kept, or none
     assert report.dq[1] == pytest.approx(expected, abs=1e-9)
 
@@ -303,3 +305,46 @@ def test_an_active_set_step_short_of_the_rows_it_holds_is_left_to_the_solver(tip
     report = program.Solve([FixtureRows(M, t, np.zeros((0, 2)), np.zeros(0), 0.0)], q, H)
     assert report.status == Status.OK, report.message
     assert report.solver_called
+
+
+def test_a_point_held_on_its_bound_while_the_tool_turns_does_not_ratchet_out(arm, tip):
+    """The review's case: a pivot at the tip, the user turning the tool at 1 rad/s, faster than
+    half the arm's rates allow about the pivot. The pivot reaches its 0.1 mm bound, where each
+    step's second-order term carries it a little past; a bound at the current error then let
+    it ratchet out (116 µm after 0.5 s). Closing in on the tolerance keeps it within a tick's
+    second-order term."""
+    problem = VirtualFixtureProblem(arm, [FollowInput("turn", tip, components="rotation")])
+    p_W0 = problem.FrameKinematics(Q0, "tip").p_WF
+    pivot = StayOnPoint("pivot", tip, p_W0, tolerance=1e-4)
+    problem = VirtualFixtureProblem(
+        arm,
+        [pivot, FollowInput("turn", tip, components="rotation")],
+        joint_limits=JointLimits.FromPlant(arm, rate_scale=0.5),
+    )
+    q, errors = Q0.copy(), []
+    for _ in range(500):
+        result = problem.Solve(q, np.r_[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], H)
+        assert result.report.status == Status.OK, result.report.message
+        q = q + result.report.dq
+        errors.append(np.linalg.norm(problem.FrameKinematics(q, "tip").p_WF - p_W0))
+    assert max(errors) > 0.99e-4  # the bound was reached
+    assert max(errors) < 1e-4 + 1e-6
+
+
+def test_a_bound_that_cannot_close_in_need_only_not_grow(tip):
+    """Row 0 is 0.1 mm outside and only joint 0 moves it, but joint 0 sits on its lower limit,
+    the way back in: closing in leaves no step, so the bound falls back to the current error
+    (the robot may still move, on joint 1) rather than holding."""
+    limits = JointLimits([-1.0, -1.0], [1.0, 1.0], [10.0, 10.0])
+    row = _OneRow("row", tip, tolerance=0.0)
+    rows = FixtureRows(
+        np.eye(2), np.array([1e-3, 2e-3]), np.array([[1.0, 0.0]]), np.array([1e-4]), 0.0
+    )  # the objective pushes row 0 further out
+    report = FixtureProgram([row], limits).Solve([rows], np.array([-1.0, 0.0]), H)
+    assert report.status == Status.OK, report.message
+    assert report.dq[0] == pytest.approx(0.0, abs=1e-9)  # no further out, and no way in
+    assert report.dq[1] == pytest.approx(2e-3, rel=1e-3)
+    # Off its limit, the same row closes in by half a tick's correction.
+    report = FixtureProgram([row], limits).Solve([rows], np.array([0.0, 0.0]), H)
+    assert report.status == Status.OK, report.message
+    assert report.dq[0] == pytest.approx(-RECOVERY_SHARE * row.correction_speed * H, abs=1e-9)

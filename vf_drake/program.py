@@ -360,18 +360,42 @@ class FixtureProgram:
             )
 
         unit = SPEED_SCALE * period
-        inv_unit = 1.0 / unit
         # The objective in the program's units: ½xᵀQx + bᵀx + c over x = Δq/unit.
         Q = 2.0 * (M.T @ M) + self._regularization
-        minus_b = (t @ M) * (2.0 * inv_unit)
-        radii = [
-            self._bound_radius(slot, r, tolerance_scale, period)
-            for slot, r in zip(self._slots, rows)
-        ]
+        minus_b = (t @ M) * (2.0 / unit)
         lo, hi = self.joint_limits.step_bounds(q, period)
         self._lo, self._hi = lo, hi
+        self._closed_in = False
+        radii = self._radii(rows, tolerance_scale, period, close_in=True)
         terms = _TickTerms(rows, radii, tolerance_scale, unit, M, t, tt, C, d)
+        report = self._Optimise(terms, Q, minus_b, lo, hi)
+        if self._closed_in and report.status == Status.INFEASIBLE:
+            # Closing in on a tolerance left no step: then the error need only not grow.
+            terms = terms._replace(
+                radii=self._radii(rows, tolerance_scale, period, close_in=False)
+            )
+            report = self._Optimise(terms, Q, minus_b, lo, hi)
+        return report
 
+    def _radii(self, rows, scale, period, *, close_in: bool) -> list:
+        """Each slot's :meth:`_bound_radius` this tick."""
+        return [
+            self._bound_radius(slot, r, scale, period, close_in)
+            for slot, r in zip(self._slots, rows)
+        ]
+
+    def _Optimise(self, terms: _TickTerms, Q, minus_b, lo, hi) -> TickReport:
+        """The step of the program with this tick's terms (``Q``, ``minus_b``: the objective
+        in the program's units; ``lo``, ``hi``: the joint box, SI)."""
+        rows, radii, unit, C, d, tt = (
+            terms.rows,
+            terms.radii,
+            terms.unit,
+            terms.C,
+            terms.d,
+            terms.tt,
+        )
+        inv_unit = 1.0 / unit
         start = time.perf_counter()
         if self._try_unconstrained(Q):
             # LAPACK's Cholesky solve: Q is symmetric; info > 0 says it is not positive definite.
@@ -594,13 +618,16 @@ class FixtureProgram:
             return False
         return self._min_regularization > MIN_CONDITIONING * float(Q.diagonal().max())
 
-    def _bound_radius(self, slot, r, scale, period):
+    def _bound_radius(self, slot, r, scale, period, close_in: bool):
         """One slot's bound this tick, in SI, and the violation the check accepts.
 
         Returns ``(bound, tolerance)``: ``bound`` is ``(lo, hi)`` for an interval, the radius
         for a norm bound, None for a fixture without one. Outside its tolerance an
-        ``"approach"`` fixture's bound is its current error; there the check accepts only 1 %
-        of ``bound_tolerance``, so solver slack cannot ratchet the error up tick after tick.
+        ``"approach"`` fixture's bound is its current error, less its
+        :meth:`~vf_drake.fixtures.base.Fixture.recovery_step` with ``close_in`` (then
+        ``_closed_in`` is set): a bound at the current error lets the kinematics' second-order
+        term ratchet the error out a little every tick the bound is active. There the check
+        accepts only 1 % of ``bound_tolerance``, so solver slack cannot ratchet it either.
         Inside its interval, a fixture with ``approach_time`` τ > h keeps 1 − h/τ of each
         row's gap: lo + (1 − h/τ)(d − lo) ≤ e ≤ hi − (1 − h/τ)(hi − d).
         """
@@ -624,7 +651,8 @@ class FixtureProgram:
             if slot.dim == 1:  # the common case, in Python floats: no small-array overhead
                 d0 = float(d[0])
                 if approach and not lo <= d0 <= hi:
-                    return (min(lo, d0), max(hi, d0)), RATCHET_FRACTION * tol
+                    step = self._recovery_step(fixture, max(lo - d0, d0 - hi), period, close_in)
+                    return (min(lo, d0 + step), max(hi, d0 - step)), RATCHET_FRACTION * tol
                 return fixture.approach_limits(lo, hi, d0, period), tol
             if slot.interval != (lo, hi):  # the fixture's interval changed: new rows
                 slot.interval = (lo, hi)
@@ -633,7 +661,9 @@ class FixtureProgram:
             lo_rows, hi_rows = slot.lo_rows, slot.hi_rows
             recovering = approach and (float(d.min()) < lo or float(d.max()) > hi)
             if recovering:  # a row outside may not get further out
-                lo_rows, hi_rows = np.minimum(lo_rows, d), np.maximum(hi_rows, d)
+                excess = max(lo - float(d.min()), float(d.max()) - hi)
+                step = self._recovery_step(fixture, excess, period, close_in)
+                lo_rows, hi_rows = np.minimum(lo_rows, d + step), np.maximum(hi_rows, d - step)
             keep = kept_gap(fixture.approach_time, period)
             if keep:  # a damped approach for the rows inside, row by row
                 lo_rows, hi_rows = damped_limits(lo, hi, d, keep, lo_rows, hi_rows)
@@ -644,8 +674,18 @@ class FixtureProgram:
         else:
             current = float((slot.facets @ d).max())
         if approach and current > radius:
-            return current, RATCHET_FRACTION * tol
+            step = self._recovery_step(fixture, current - radius, period, close_in)
+            return max(radius, current - step), RATCHET_FRACTION * tol
         return radius, tol
+
+    def _recovery_step(self, fixture, excess: float, period: float, close_in: bool) -> float:
+        """How far (SI) a bound ``excess`` outside its tolerance closes in this step (≥ 0)."""
+        if not close_in:
+            return 0.0
+        step = fixture.recovery_step(excess, period)
+        if step > 0.0:
+            self._closed_in = True
+        return step
 
     @staticmethod
     def _write_bound(slot, r, bound, inv_unit) -> None:
