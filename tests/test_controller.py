@@ -221,6 +221,12 @@ def test_bad_control_period_is_refused(arm, line, period):
         VirtualFixtureController(arm, [line], control_period=period)
 
 
+@pytest.mark.parametrize("period", [1e-9, 100.0])
+def test_a_control_period_out_of_range_is_refused(arm, line, period):
+    with pytest.raises(FixtureError, match=r"^control_period must be from 1e-05 to 1 s; got "):
+        VirtualFixtureController(arm, [line], control_period=period)
+
+
 @pytest.mark.parametrize(
     "fixtures, message",
     [

@@ -122,3 +122,43 @@ def test_a_frame_in_several_models_is_named_with_its_model():
     right = TaskFrameEvaluator(plant, TaskFrame("x", "right::tool")).CalcPose(context)
     expected = plant.GetFrameByName("tool", plant.GetModelInstanceByName("right"))
     np.testing.assert_allclose(right.p_WF, expected.CalcPoseInWorld(context).translation())
+
+
+_BALL_WRIST = """<robot name="wristy">
+  <link name="base"/><link name="l1"><inertial><mass value="1"/>
+  <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><mass value="1"/>
+  <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" velocity="1" effort="10"/></joint>
+  <drake:joint name="wrist" type="ball"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.3"/></drake:joint>
+</robot>"""
+
+
+def test_a_joint_whose_position_rates_are_not_its_velocities_is_refused_by_name():
+    """A ball joint has 3 positions and 3 velocities, but its q̇ are RPY rates, not its
+    angular velocity: stepped along the Jacobian in v, the review's pivot walked 8 mm out with
+    every tick OK."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vf_drake import FollowInput, VirtualFixtureProblem
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(_BALL_WRIST, "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    assert plant.num_positions() == plant.num_velocities() == 4
+    with pytest.raises(ModelError, match=r"joint 'wristy::wrist' is of type 'ball_rpy'"):
+        VirtualFixtureProblem(plant, [FollowInput("free", TaskFrame("tip", "l2"))])
+
+
+def test_task_frames_alike_are_equal_and_hash_alike():
+    # pydrake's RigidTransform compares by identity: two frames alike had been "different".
+    X_PF = RigidTransform([0.0, 0.0, 0.01])
+    a = TaskFrame("tip", "tool", RigidTransform([0.0, 0.0, 0.01]), model_instance="arm")
+    b = TaskFrame("tip", "tool", X_PF, model_instance="arm")
+    assert a == b and hash(a) == hash(b)
+    assert a != TaskFrame("tip", "tool", RigidTransform([0.0, 0.0, 0.02]), model_instance="arm")
+    assert a != TaskFrame("tip", "tool", X_PF, axis_F=(1.0, 0.0, 0.0), model_instance="arm")

@@ -206,6 +206,9 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
         (Q0, np.zeros(6), math.nan, "the period must be finite and > 0 s; got nan"),
         (Q0, np.zeros(6), None, "the period must be finite and > 0 s; got None"),
         (Q0, np.zeros(6), "1e-3", "the period must be finite and > 0 s; got '1e-3'"),
+        (Q0, np.zeros(6), True, "the period must be finite and > 0 s; got True"),  # not 1 s
+        (Q0, np.zeros(6), 1e-300, r"the period must be from 1e-05 to 1 s; got 1e-300"),
+        (Q0, np.zeros(6), 100.0, r"the period must be from 1e-05 to 1 s; got 100"),
     ],
 )
 def test_malformed_arguments_are_a_clear_error_not_a_crash(
@@ -215,6 +218,16 @@ def test_malformed_arguments_are_a_clear_error_not_a_crash(
     problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
     with pytest.raises(FixtureError, match=message):
         problem.Solve(q, V, period)
+
+
+@pytest.mark.parametrize("flag", ["relax", "input_valid"])
+@pytest.mark.parametrize("value", [0.3, "False", None, np.array([True])])
+def test_the_flags_must_be_bools(arm, tip, tip_kinematics, flag, value):
+    # A truthy 0.3 or "False" had relaxed the tolerances ten-fold, or let the robot move.
+    problem = VirtualFixtureProblem(arm, [line_along_x(tip, tip_kinematics)])
+    with pytest.raises(FixtureError, match=f"^{flag} must be True or False; got "):
+        problem.Solve(Q0, np.zeros(6), H, **{flag: value})
+    assert problem.Solve(Q0, np.zeros(6), H, **{flag: np.bool_(flag == "input_valid")})
 
 
 def test_an_unfinalized_plant_is_a_clear_error(tip, tip_kinematics):

@@ -46,6 +46,10 @@ MAX_SETTING = 1e6
 #: (1e-300 s) passes as > 0, then steps without end.
 MIN_PERIOD = 1e-5
 
+#: The longest control period (s): each step is linearised at its start, and a step of more
+#: than a second is not a fixture (a 0.5 s period let one step leave a pivot 40 mm out).
+MAX_PERIOD = 1.0
+
 
 def positive(fail, name: str, value, upper: float = MAX_SETTING, *, least: float = 0.0) -> None:
     """A finite number > 0, ≥ ``least`` and ≤ upper (by default :data:`MAX_SETTING`)."""

@@ -8,7 +8,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vf_drake.checks import finite_positive
+from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.safety import FirstReports, Status, TickReport
@@ -133,7 +133,7 @@ class VirtualFixtureController(LeafSystem):
         plant: The controlled robot's finalized MultibodyPlant (see
             :class:`~vf_drake.problem.VirtualFixtureProblem`).
         fixtures, phases: The task's fixtures, or its phases.
-        control_period: h (s), > 0.
+        control_period: h (s), from 1e-5 to 1.
         setpoint_lead: How far ahead (s) ``joint_state_command`` looks along the step: a
             sampled servo that takes the set-point at t and acts until t + δ should get the
             set-point for t + δ (δ = its sample period, e.g. the dynamic plant's time step; h
@@ -164,6 +164,11 @@ class VirtualFixtureController(LeafSystem):
     ):
         super().__init__()
         control_period = finite_positive(control_period, "control_period", "s")
+        if not MIN_PERIOD <= control_period <= MAX_PERIOD:
+            raise FixtureError(
+                f"control_period must be from {MIN_PERIOD:g} to {MAX_PERIOD:g} s; got "
+                f"{control_period:g}"
+            )
         if not (np.isfinite(setpoint_lead) and 0 <= setpoint_lead <= control_period):
             raise FixtureError(
                 f"setpoint_lead must be in [0, control_period] s; got {setpoint_lead}"

@@ -25,7 +25,7 @@ from vf_drake.errors import FixtureError, ModelError, format_choices
 from vf_drake.geometry import unit
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TaskFrame:
     """A frame F fixed to a robot body, and a unit axis l̂ in it (the paper's task frame {i}).
 
@@ -64,6 +64,19 @@ class TaskFrame:
             )
         axis = unit(finite_vector(self.axis_F, f"{where} axis_F"), name=f"{where} axis_F")
         object.__setattr__(self, "axis_F", tuple(float(a) for a in axis))
+
+    def _key(self) -> tuple:
+        # X_PF by value: pydrake's RigidTransform compares by identity.
+        pose = tuple(self.X_PF.GetAsMatrix34().ravel().tolist())
+        return (self.name, self.parent_frame, pose, self.axis_F, self.model_instance)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, TaskFrame):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
 
 @dataclass
@@ -209,12 +222,30 @@ def frame_names(plant) -> list[str]:
     return sorted(names - {"world", "", "__model__"})
 
 
+#: The joint types whose positions' rates are their velocities (q̇ = v), so that a step is
+#: Δq = v·h along the Jacobian in v. A ball or RPY joint's q̇ are angle rates, not its
+#: angular velocity; a quaternion joint has 4 positions for 3 velocities.
+STEPPABLE_JOINT_TYPES = ("revolute", "prismatic", "planar", "universal", "screw", "weld")
+
+
 def check_one_dof_joints(plant) -> None:
-    """Raises ``ModelError`` unless the plant is finalized and q̇ = v for it (all joints
-    revolute or prismatic)."""
+    """Raises ``ModelError`` unless the plant is finalized and q̇ = v for it (every joint of a
+    type in :data:`STEPPABLE_JOINT_TYPES`), naming the first joint that is not."""
     if not plant.is_finalized():
         raise ModelError("the controlled plant must be finalized first (plant.Finalize())")
-    if plant.num_positions() != plant.num_velocities():
+    for i in plant.GetJointIndices():
+        joint = plant.get_joint(i)
+        if joint.type_name() not in STEPPABLE_JOINT_TYPES:
+            model = plant.GetModelInstanceName(joint.model_instance())
+            raise ModelError(
+                f"joint '{model}::{joint.name()}' is of type '{joint.type_name()}' "
+                f"({joint.num_positions()} positions, {joint.num_velocities()} velocities), "
+                "whose position rates are not its velocities; virtual fixtures step "
+                f"{', '.join(STEPPABLE_JOINT_TYPES[:-2])} and screw joints. Weld it (a floating "
+                "base, say), or give the controller a plant of the robot alone (a free needle "
+                "or phantom left out)"
+            )
+    if plant.num_positions() != plant.num_velocities():  # a joint type Drake adds later
         raise ModelError(
             "the controlled plant has joints with quaternion or multi-DoF positions "
             f"(num_positions {plant.num_positions()} ≠ num_velocities {plant.num_velocities()}); "

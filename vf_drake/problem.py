@@ -16,7 +16,7 @@ from numbers import Real
 
 import numpy as np
 
-from vf_drake.checks import finite_positive
+from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.fixtures.base import Fixture
 from vf_drake.fixtures.joint_limits import JointLimits
@@ -118,7 +118,9 @@ class VirtualFixtureProblem:
 
     Args:
         plant: A finalized MultibodyPlant of the controlled robot (and tool); all its joints
-            are controlled and must be 1-DoF. It is only read; the problem owns its context.
+            are controlled, and q̇ = v for each (revolute, prismatic, planar, universal or screw
+            joints; a ball, RPY or free joint is refused, naming it). It is only read; the
+            problem owns its context.
         fixtures: The fixtures of a single-phase task. Give either this or ``phases``.
         phases: The phases of a multi-step task.
         joint_limits: Defaults to the plant's position and velocity limits.
@@ -245,7 +247,7 @@ class VirtualFixtureProblem:
             q: Measured joint positions (rad or m), shape (n,).
             V_user: Desired spatial velocity of the command frame, [ω; v] in world
                 (rad/s, m/s), shape (6,).
-            period: Control period h (s).
+            period: Control period h (s), from 1e-5 to 1.
             phase: Index of the active phase, an int; one out of range holds the robot
                 (``INPUT_INVALID``: a sequencer's phase it does not have).
             relax: The user's explicit relax action: tolerances × ``safety.relax_scale``.
@@ -261,6 +263,13 @@ class VirtualFixtureProblem:
         """
         if not isinstance(phase, (int, np.integer)) or isinstance(phase, bool):
             raise FixtureError(f"phase must be an int; got {phase!r}")
+        # Flags are bools: a truthy 0.3 or "False" had relaxed the tolerances or moved the robot.
+        if not isinstance(relax, (bool, np.bool_)) or not isinstance(
+            input_valid, (bool, np.bool_)
+        ):
+            which = "relax" if not isinstance(relax, (bool, np.bool_)) else "input_valid"
+            value = relax if which == "relax" else input_valid
+            raise FixtureError(f"{which} must be True or False; got {value!r}")
         try:
             V_user = np.asarray(V_user, dtype=float)
         except (TypeError, ValueError):
@@ -272,11 +281,14 @@ class VirtualFixtureProblem:
             return self._Held(Status.INPUT_INVALID, message)
         q = checked_positions(q, self._n)
         try:
-            period_ok = period > 0.0 and math.isfinite(period)
+            period_ok = MIN_PERIOD <= period <= MAX_PERIOD and not isinstance(period, bool)
         except TypeError:  # not a number: the check below says so
             period_ok = False
         if not period_ok:
-            finite_positive(period, "the period", "s")
+            period = finite_positive(period, "the period", "s")
+            raise FixtureError(
+                f"the period must be from {MIN_PERIOD:g} to {MAX_PERIOD:g} s; got {period:g}"
+            )
         if not math.isfinite(float(q.sum())):
             return self._Held(
                 Status.NON_FINITE,

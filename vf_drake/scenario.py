@@ -18,7 +18,16 @@ from pathlib import Path
 
 from pydrake.common.schema import Transform
 
-from vf_drake.checks import MIN_PERIOD, choice, integer, non_negative, pose, positive, vector
+from vf_drake.checks import (
+    MAX_PERIOD,
+    MIN_PERIOD,
+    choice,
+    integer,
+    non_negative,
+    pose,
+    positive,
+    vector,
+)
 from vf_drake.clearance.config import KeepClearConfig
 from vf_drake.errors import ScenarioError, format_choices
 from vf_drake.inputs.config import InputConfig, SurgeonConfig
@@ -303,7 +312,7 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     def fail(field_name, message):
         raise ScenarioError(f"{origin}: field '{field_name}': {message}")
 
-    positive(fail, "control_period", scenario.control_period, upper=1.0, least=MIN_PERIOD)
+    positive(fail, "control_period", scenario.control_period, upper=MAX_PERIOD, least=MIN_PERIOD)
     positive(fail, "duration", scenario.duration, upper=24 * 3600.0)
     # The plant may step finer than the controller ticks, down to a microsecond.
     positive(fail, "plant.time_step", scenario.plant.time_step, upper=0.1, least=1e-6)
