@@ -178,3 +178,15 @@ def test_a_path_too_long_or_cut_too_fine_is_refused_before_it_is_built():
     # A subnormal spacing: the count overflows an int (an OverflowError had come out).
     with pytest.raises(FixtureError, match=r"into infinitely many samples, more than"):
         polyline_samples([[0, 0], [0.05, 0]], 5e-324)
+
+
+def test_tracked_parameters_stay_on_the_stretch_followed_where_the_path_crosses_itself():
+    # A figure 8 (its first and third legs cross at (5, 5) mm): a tip 20 µm beside the first
+    # leg is, within 28 µm of the crossing, closer to the third; the globally closest point
+    # jumped there, which had read a fifth of the path as four fifths of it.
+    samples, _ = polyline_samples([[0, 0], [0.01, 0.01], [0.01, 0], [0, 0.01]], 0.002)
+    curve = PathCurve(samples)
+    u = np.linspace(0.005, 0.009, 401)  # along the first leg, through the crossing at 7.07 mm
+    positions = curve.points(u) + 2e-5 * np.array([1.0, -1.0, 0.0]) / math.sqrt(2.0)
+    np.testing.assert_allclose(curve.tracked_parameters(positions), u, atol=1e-6)
+    assert curve.closest_parameters(positions).max() > 0.6 * curve.end  # the third leg

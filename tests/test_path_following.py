@@ -57,7 +57,9 @@ def test_task_builds_two_vf3_a_vf2_upright_and_a_speed_cap_then_a_hold(steady_ha
     np.testing.assert_allclose(upright.direction_W, -task.normal_W)
     # The speed cap reads the tip's closest point on C₁, found by tip_on_c1 first in the tick.
     assert slow.line is task.tip_line and slow.acceleration == 1.0
-    assert [g.measure.name for g in follow.goals] == ["tip_at_end"]
+    # Done once the tip has come along C₁ to within end_threshold of its end.
+    assert [g.measure.name for g in follow.goals] == ["tip_to_end"]
+    assert follow.goals[0].measure.line is task.tip_line
     assert [f.name for f in hold.fixtures] == ["tip_at_end", "shaft_at_end"]
     # Π is the plate's surface at z = 0.29 m; C₁ interpolates the vertices there.
     np.testing.assert_allclose(task.normal_W, [0, 0, 1])
@@ -246,9 +248,16 @@ def _bad(**changes):
         ),
         (
             {"vertices": [[0.01, 0.0], [0.02, 0.0], [0.02, 0.01]]},
-            "field 'task.vertices': the tool tip starts 10 mm from the path (at most 2 mm); "
-            "move the phantom or the vertices so that the path starts at the tip, "
+            "field 'task.vertices': the tool tip starts 10 mm from the path's start (at most "
+            "2 mm); move the phantom or the vertices so that the path starts at the tip, "
             "[0.0, 0.0, 0.29] m in world",
+        ),
+        (  # in reverse: the tip on the path, at its end; it had been "done" at once
+            {"vertices": [[0.01, 0.0], [0.01, 0.005], [0.0, 0.0]]},
+            "field 'task.vertices': the tool tip starts 10 mm from the path's start (at most "
+            "2 mm) (it is on the path, but not at its start: are the points in order?); move "
+            "the phantom or the vertices so that the path starts at the tip, [0.0, 0.0, 0.29] "
+            "m in world",
         ),
         (
             {"vertices": [[0.0, 0.0], [0.0, 0.0], [0.01, 0.0]]},
@@ -411,3 +420,33 @@ def test_a_tip_frame_whose_axis_is_not_the_tools_is_refused_when_upright():
     scenario.task.upright = False
     task, _ = build_task(scenario)
     assert "tool_upright" not in [f.name for f in task.phases()[0].fixtures]
+
+
+def test_a_path_whose_end_lies_by_its_first_leg_is_done_only_at_its_end():
+    # A U-turn ending 0.3 mm beside its first leg: by straight-line distance to the end, the
+    # tip passing there (at 9.7 of 40 mm, 1.9 s) had been "done", then dragged across to it.
+    vertices = "[[0, 0], [0.02, 0], [0.02, 0.005], [0.01, 0.005], [0.01, 0.0003]]"
+    scenario = _scenario(duration=2.4, settings=[f"task.vertices={vertices}"])
+    scenario.plant.mode = "kinematic"
+    result = RunScenario(scenario, progress=False)
+    log = result.logs[0]
+    assert np.all(log.phase == 0), f"done at {log.t[np.argmax(log.phase > 0)]:.3f} s"
+    assert 0.25 < result.metrics["values"]["path_progress"]["mean"] < 0.32  # 2.4 s at 5 mm/s
+
+
+def test_at_150_ms_the_tip_brakes_into_the_end_of_the_path():
+    # A straight 20 mm path at 50 mm/s: one 7.5 mm step had carried the tip 1.2 mm past the end,
+    # along the last tangent (the VF3 still "on" its line), where it stayed: progress 1.0, no
+    # hold, nothing beyond tolerance, and a tip 2.3 mm from C₁.
+    settings = ["task.vertices=[[0, 0], [0.02, 0]]", "task.push_speed=0.05"]
+    scenario = _scenario("path_following_150ms", duration=3.0, settings=settings)
+    scenario.plant.mode = "kinematic"
+    result = RunScenario(scenario, progress=False)
+    task = result.simulations[0].task
+    log = result.logs[0]
+    assert np.any(log.phase == 1), "the path was done"
+    geometry = task.evaluate(log, Kinematics(result.simulations[0].model.plant))
+    past = (geometry["p_tip"] - task.end_W) @ task.curve.tangent(task.curve.end)
+    assert past.max() < 1e-5  # m: never past the end by more than the end speed's step
+    assert geometry["arc"].max() > task.curve.length - task.config.end_threshold
+    assert result.metrics["errors"]["tip_path_error"]["max"] < 0.1  # mm

@@ -149,3 +149,23 @@ def test_the_users_relax_widens_tolerances_not_the_speed_cap():
         along = float(slow.line.last.tangent @ J_v @ result.report.dq)
         cap = slow.step_cap(slow.line.last.parameter, h) * h
         assert cap < 0.01 * h and along == pytest.approx(cap, rel=1e-6)
+
+
+def test_within_a_step_of_the_end_the_row_stops_the_frame_there(corners):
+    line = CurveLine(corners)
+    fixture = SlowAtTurns("slow", TaskFrame("tip", "tool"), line, acceleration=A)
+    J_v = np.eye(3, 7)
+    h = 0.15  # a long period: the cap's step reaches past the end
+    for left in (1e-3, 0.0):
+        u = corners.parameter_at(corners.length - left)
+        c = line.closest(corners.point(u))
+        rows = fixture.compute_rows(_kinematics(J_v), np.zeros(6), h)
+        cap = fixture.step_cap(c.parameter, h) * h  # m: the step the row allows either way
+        lo, hi = fixture.interval()
+        assert lo == -1.0
+        assert hi * cap == pytest.approx(left, abs=1e-9)  # forward: no farther than the end
+        np.testing.assert_allclose(rows.bound_matrix * cap, (c.tangent @ J_v)[None, :])
+    # Elsewhere, the cap either way.
+    line.closest(corners.point(0.03))
+    fixture.compute_rows(_kinematics(J_v), np.zeros(6), 1e-3)
+    assert fixture.interval() == (-1.0, 1.0)

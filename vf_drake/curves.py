@@ -354,6 +354,21 @@ class PathCurve:
         X = np.asarray(positions_W, dtype=float).reshape(-1, 3)
         return np.linalg.norm(self.points(self.closest_parameters(X)) - X, axis=1)
 
+    def tracked_parameters(self, positions_W) -> np.ndarray:
+        """The parameter of the closest curve point to each position, tracked from one to
+        the next as the control tick tracks it (:class:`CurveLine`), shape (k,).
+
+        Where the curve passes near itself (a crossing, a U-turn's legs, a loop's end by its
+        start) the globally closest point may lie on a stretch the frame has not reached; the
+        tracked one stays on the stretch it follows.
+
+        Args:
+            positions_W: A frame's positions in order (m), shape (k, 3).
+        """
+        X = np.asarray(positions_W, dtype=float).reshape(-1, 3)
+        line = CurveLine(self)
+        return np.array([line.closest(x).parameter for x in X])
+
 
 class CurveLine:
     """The tangent line at the closest curve point, for ``MoveAlongLine`` (the paper's C₁).

@@ -35,7 +35,12 @@ from vf_drake.fixtures.slow_at_turns import MIN_ACCELERATION
 from vf_drake.geometry import twist
 from vf_drake.problem import Goal, Phase
 from vf_drake.tasks.base import Series, Task, Visual
-from vf_drake.tasks.path_push import CheckPathSettings, CheckStartOnPath, PushVelocity
+from vf_drake.tasks.path_push import (
+    CheckPathSettings,
+    CheckStartOnPath,
+    PushVelocity,
+    RemainingPath,
+)
 
 
 def _default_vertices() -> list[list[float]]:
@@ -194,6 +199,7 @@ class PathFollowing(Task):
                 for frame in frames
             ]
         self._tip_at_end = StayOnPoint("tip_at_end", self.tip, self.end_W, **options)
+        self._remaining = RemainingPath("tip_to_end", self.tip, self.tip_line)
         # Held, the tool must not tilt either: with the tip pinned the hand's drift would.
         self._shaft_at_end = StayOnPoint(
             "shaft_at_end", self.shaft, self.end_W + self.shaft_line.offset_W, **options
@@ -234,7 +240,7 @@ class PathFollowing(Task):
                 "follow_path",
                 # The speed caps read the tip's closest point of the tick: after tip_on_c1.
                 [self._tip_on_c1, self._shaft_on_c2, *upright, *self._slow_at_turns],
-                goals=[Goal(self._tip_at_end, self.config.end_threshold)],
+                goals=[Goal(self._remaining, self.config.end_threshold)],
             ),
             Phase("hold_at_end", [self._tip_at_end, self._shaft_at_end]),
         ]
@@ -266,7 +272,7 @@ class PathFollowing(Task):
         p = np.array([k.p_WF for k in tips]).reshape(-1, 3)
         axes = np.array([k.axis_W for k in tips]).reshape(-1, 3)
         p_cmd = np.array([kinematics(self.tip, q).p_WF for q in log.q_cmd]).reshape(-1, 3)
-        u = self.curve.closest_parameters(p)
+        u = self.curve.tracked_parameters(p)  # as the tick tracks it: no jump between legs
         tip_error = np.linalg.norm(self.curve.points(u) - p, axis=1)
         cosine = np.clip(axes @ -self.normal_W, -1.0, 1.0)
         sine = np.linalg.norm(np.cross(axes, -self.normal_W), axis=1)

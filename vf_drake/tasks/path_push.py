@@ -2,8 +2,9 @@
 
 In path following (§22.4.1) and along the sinus passage the simulated surgeon pushes the tip
 along the tangent at its closest point of the path, easing off over the last
-``stop_distance``; the path phase ends ``end_threshold`` from the path's end, and the tip must
-start on the path.
+``stop_distance``; the path phase ends once the tip has come along the path to within
+``end_threshold`` of its end (:class:`RemainingPath`), and the tip must start at the path's
+start.
 """
 
 import numpy as np
@@ -11,7 +12,7 @@ import numpy as np
 from vf_drake.checks import choice, integer, non_negative, positive
 from vf_drake.curves import CurveLine, PathCurve
 from vf_drake.errors import ScenarioError
-from vf_drake.fixtures.base import REPRESENTATIONS
+from vf_drake.fixtures.base import REPRESENTATIONS, Fixture, FixtureRows
 
 #: The tip may start at most this far from the path (m).
 MAX_START_DISTANCE = 0.002
@@ -46,13 +47,53 @@ def PushVelocity(line: CurveLine, curve: PathCurve, p_WT, speed: float, stop_dis
 
 def CheckStartOnPath(curve: PathCurve, p_WT, *, field: str, fix: str, digits: int) -> None:
     """Raises ``ScenarioError`` on ``field`` if the tip at ``p_WT`` (m) starts more than
-    :data:`MAX_START_DISTANCE` from the path; ``fix`` says what to move (e.g. "the phantom"),
-    and the message gives the tip's position rounded to ``digits``."""
-    start = float(curve.distances(p_WT)[0])
+    :data:`MAX_START_DISTANCE` from the path's start (not merely from the path: a tip half-way
+    along, or at the end of vertices typed in reverse, would skip what lies behind it); ``fix``
+    says what to move (e.g. "the phantom"), and the message gives the tip's position rounded to
+    ``digits``."""
+    start_W = curve.point(curve.start)
+    start = float(np.linalg.norm(np.asarray(p_WT, dtype=float) - start_W))
     if start > MAX_START_DISTANCE:
         where = (np.round(p_WT, digits) + 0.0).tolist()  # + 0.0: no -0.0
-        raise ScenarioError(
-            f"field '{field}': the tool tip starts {start * 1e3:.3g} mm from the path (at most "
-            f"{MAX_START_DISTANCE * 1e3:g} mm); move {fix} so that the path starts at the tip, "
-            f"{where} m in world"
+        along = float(curve.distances(p_WT)[0]) <= MAX_START_DISTANCE
+        hint = (
+            " (it is on the path, but not at its start: are the points in order?)" if along else ""
         )
+        raise ScenarioError(
+            f"field '{field}': the tool tip starts {start * 1e3:.3g} mm from the path's start "
+            f"(at most {MAX_START_DISTANCE * 1e3:g} mm){hint}; move {fix} so that the path "
+            f"starts at the tip, {where} m in world"
+        )
+
+
+class RemainingPath(Fixture):
+    """A goal's measure: the arc length (m) from the tip's tracked closest point on a curve to
+    the curve's end.
+
+    The closest point is ``line.last``, which the fixture holding the tip on ``line`` updates
+    each tick before the goals are measured (it must be in the same phase). The goal is thus
+    reached only once the tip has come along the path, not where the path passes near its own
+    end (a U-turn, a loop) by straight-line distance; and a tip carried past the end by a long
+    step, its closest point clamped there, is at the end. Never in a program: no bound, no
+    objective.
+
+    Args:
+        name: Unique name.
+        frame: The tip's task frame.
+        line: The tip's :class:`~vf_drake.curves.CurveLine`.
+    """
+
+    bound_dimension = 0
+    has_error = False
+
+    def __init__(self, name: str, frame, line: CurveLine):
+        super().__init__(name, frame, tolerance=0.0)
+        self.line = line
+
+    def error(self, kinematics) -> float:
+        curve = self.line.curve
+        return max(curve.length - float(curve.arc_length(self.line.last.parameter)), 0.0)
+
+    def compute_rows(self, kinematics, V_desired, period) -> FixtureRows:
+        empty = np.zeros((0, kinematics.J_WF.shape[1]))
+        return FixtureRows(empty, np.zeros(0), empty, np.zeros(0), self.error(kinematics))

@@ -42,7 +42,12 @@ from vf_drake.fixtures.keep_clear import KeepClear
 from vf_drake.geometry import cross3, perpendicular_basis
 from vf_drake.problem import Goal, Phase, TickContext
 from vf_drake.tasks.base import Series, Task, Visual
-from vf_drake.tasks.path_push import CheckPathSettings, CheckStartOnPath, PushVelocity
+from vf_drake.tasks.path_push import (
+    CheckPathSettings,
+    CheckStartOnPath,
+    PushVelocity,
+    RemainingPath,
+)
 
 #: Ticks (at most) whose queries are timed again for ``wall_query_us``: this many windows of
 #: consecutive ticks, spread over the run.
@@ -171,6 +176,7 @@ class SinusPath(Task):
         options = {"tolerance": config.tolerance, "representation": config.representation}
         self._tip_on_path = MoveAlongLine("tip_on_path", self.tip, self.tip_line, **options)
         self._tip_at_end = StayOnPoint("tip_at_end", self.tip, self.end_W, **options)
+        self._remaining = RemainingPath("tip_to_end", self.tip, self.tip_line)
         # Weighted as a rotation of the shaft about the tip seen 10 mm up it (1 rad ~ 10 mm), so
         # that the hand's levering does not outweigh the tip's progress along the path.
         self._steer = FollowInput(
@@ -208,7 +214,7 @@ class SinusPath(Task):
             Phase(
                 "follow_path",
                 [self._tip_on_path, self._steer, *walls],
-                goals=[Goal(self._tip_at_end, self.config.end_threshold)],
+                goals=[Goal(self._remaining, self.config.end_threshold)],
             ),
             Phase("hold_at_end", [self._tip_at_end, self._steer, *walls]),
         ]
@@ -299,7 +305,7 @@ class SinusPath(Task):
         """Per-tick geometry of a trial from the logged q (SI): ``p_tip`` (k, 3), ``tip_error``
         (k,), ``arc`` (k,) arc length of the tip's closest point on C, ``clearance`` (k,)."""
         p = np.array([kinematics(self.tip, q).p_WF for q in log.q]).reshape(-1, 3)
-        u = self.curve.closest_parameters(p)
+        u = self.curve.tracked_parameters(p)  # as the tick tracks it
         return {
             "p_tip": p,
             "tip_error": np.linalg.norm(self.curve.points(u) - p, axis=1),
