@@ -265,7 +265,8 @@ def _bad(**changes):
         ),
         (
             {"vertices": [[0.0, 0.0], [0.004, 0.0]]},
-            "field 'task.vertices': a degree-5 b-spline needs at least 6 sample points; got 3",
+            "field 'task.vertices': the path is cut into 3 samples, 0.002 m apart, and a "
+            "degree-5 b-spline needs at least 6; lower task.sample_spacing or task.degree",
         ),
     ],
 )

@@ -156,6 +156,13 @@ class PathFollowing(Task):
             samples_P, self.vertex_indices = polyline_samples(
                 config.vertices, config.sample_spacing
             )
+            if len(samples_P) < config.degree + 1:  # a short path, cut into too few samples
+                raise ScenarioError(
+                    f"field 'task.vertices': the path is cut into {len(samples_P)} samples, "
+                    f"{config.sample_spacing:g} m apart, and a degree-{config.degree} b-spline "
+                    f"needs at least {config.degree + 1}; lower task.sample_spacing or "
+                    "task.degree"
+                )
             self.curve = PathCurve((self.X_WP @ samples_P.T).T, degree=config.degree)
         except FixtureError as e:
             raise ScenarioError(f"field 'task.vertices': {e}") from None
