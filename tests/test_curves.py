@@ -190,3 +190,14 @@ def test_tracked_parameters_stay_on_the_stretch_followed_where_the_path_crosses_
     positions = curve.points(u) + 2e-5 * np.array([1.0, -1.0, 0.0]) / math.sqrt(2.0)
     np.testing.assert_allclose(curve.tracked_parameters(positions), u, atol=1e-6)
     assert curve.closest_parameters(positions).max() > 0.6 * curve.end  # the third leg
+
+
+def test_tracking_keeps_to_a_hairpins_leg_where_the_legs_are_closer_than_the_table():
+    # Near the apex the legs are 18–30 µm apart, under the table's 50 µm spacing: the window's
+    # nearest entry could lie on the other leg, and the tracked point had jumped across.
+    samples, _ = polyline_samples([[0, 0], [0.01, 0], [0, 0.0003]], 0.002)
+    curve = PathCurve(samples)
+    u = np.arange(curve.start, curve.end, 2e-5)
+    tracked = curve.tracked_parameters(curve.points(u))
+    assert np.abs(np.diff(tracked)).max() < 1e-4  # m: no jump between the legs
+    np.testing.assert_allclose(tracked, u, atol=1e-6)

@@ -42,6 +42,12 @@ LOCAL_WINDOW = 40
 #: A local answer farther than this from the position (m) is checked against the whole curve.
 _JUMP_DISTANCE = LOCAL_WINDOW * TABLE_SPACING
 
+#: The local search keeps to the stretch it follows (the nearest table entry downhill from the
+#: last answer) unless another stretch in its window is this much nearer (m): where a
+#: hairpin's legs come closer than the table's spacing, the window's nearest entry could lie
+#: on the other leg, and the tracked point had jumped across, skipping the apex.
+_CONTINUITY_MARGIN = 2 * TABLE_SPACING
+
 #: Gauss–Legendre nodes and weights on [0, 1] for the arc-length integral of each table step.
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
 _GAUSS_X = 0.5 * (_GAUSS_X + 1.0)
@@ -245,9 +251,10 @@ class PathCurve:
         """The point of the curve closest to p_W.
 
         With ``guess`` (a :attr:`ClosestPoint.index` from the last call) the search looks
-        ±2 mm along the curve around it, and falls back to the whole curve on a jump: when
-        the best point lies on the window's edge, or is more than 2 mm away. Without
-        ``guess``, the whole curve.
+        ±2 mm along the curve around it, keeping to the stretch it follows (the table's
+        distance downhill from ``guess``) unless another is :data:`_CONTINUITY_MARGIN` nearer,
+        and falls back to the whole curve on a jump: when the best point lies on the window's
+        edge, or is more than 2 mm away. Without ``guess``, the whole curve.
 
         Args:
             p_W: The position (m), shape (3,).
@@ -262,6 +269,9 @@ class PathCurve:
             r = P[lo:hi] - p_W
             d2 = np.einsum("ij,ij->i", r, r)
             k = int(np.argmin(d2))
+            followed = _downhill(d2, int(guess) - lo)
+            if math.sqrt(float(d2[followed])) <= math.sqrt(float(d2[k])) + _CONTINUITY_MARGIN:
+                k = followed
             i = lo + k
             edge = (k == 0 and lo > 0) or (k == hi - lo - 1 and hi < count)
             if edge or d2[k] > _JUMP_DISTANCE**2:
@@ -368,6 +378,18 @@ class PathCurve:
         X = np.asarray(positions_W, dtype=float).reshape(-1, 3)
         line = CurveLine(self)
         return np.array([line.closest(x).parameter for x in X])
+
+
+def _downhill(d2: np.ndarray, k: int) -> int:
+    """The index of the local minimum of ``d2`` reached from ``k`` by going downhill."""
+    last = len(d2) - 1
+    if k < last and d2[k + 1] < d2[k]:
+        rising = np.flatnonzero(np.diff(d2[k:]) >= 0.0)
+        return k + int(rising[0]) if len(rising) else last
+    if k > 0 and d2[k - 1] < d2[k]:
+        rising = np.flatnonzero(np.diff(d2[k::-1]) >= 0.0)
+        return k - int(rising[0]) if len(rising) else 0
+    return k
 
 
 class CurveLine:

@@ -11,10 +11,12 @@ tilt forward, and at a turn that tilt becomes an error across the new tangent (o
 plant at 50 mm/s with no speed cap, the shaft 0.28 mm beyond ε₃). So by default a VF2 also holds
 the tool axis along −n̂ within the tilt the two VF3 allow across the path,
 atan(2ε₃ / shaft_offset); ``upright: false`` drops it (the paper's two VF3). A speed cap,
-:class:`~vf_drake.fixtures.SlowAtTurns`, slows the tip at the turns for a servo that lags.
-Once the tip is within ``end_threshold`` of C₁'s end, a second phase holds the tool there,
-perpendicular (VF1 on both frames), so that the hand's drift does not carry it past the end
-along the last tangent.
+:class:`~vf_drake.fixtures.SlowAtTurns`, slows the tip at the turns for a servo that lags,
+and stops it at C₁'s end. Once the tip has come along C₁ to within ``end_threshold`` of its
+end (measured along C₁ from the tracked closest point: a path that passes near its own end is
+not done there), a second phase holds the tool there, perpendicular (VF1 on both frames), so
+that the hand's drift does not carry it past the end along the last tangent. The tip must
+start at C₁'s start.
 
 The paper measured a tip error of 0.32 ± 0.19 mm (five trials, Optotrak, ~150 ms loop),
 largest at the sharp turns, and smaller turn errors with shorter loops (Fig. 22.6: 150 ms
@@ -74,8 +76,9 @@ class PathFollowingTask:
         representation: ``exact`` or ``polyhedral`` (the paper's 8-gon) for the VF3 bounds.
         push_speed: The surgeon's intended speed along the path's tangent (m/s).
         stop_distance: The surgeon slows down linearly over this last stretch of the path (m).
-        end_threshold: The path is done when the tip is this close to C₁'s end (m); then
-            the tip is held at the end.
+        end_threshold: The path is done when the tip's closest point on C₁ (tracked from
+            tick to tick) is this close to C₁'s end, along C₁ (m); then the tip is held at
+            the end.
         turn_window: Ticks whose closest point lies within this arc length of a turn count
             as "at the turn" for ``turn_path_error`` (m).
         upright: Also hold the tool axis along −n̂ (VF2, ``tool_upright``) within

@@ -72,7 +72,8 @@ class SinusPathTask:
         representation: ``exact`` or ``polyhedral`` for the VF3 bound.
         push_speed: The surgeon's speed along the path (m/s).
         stop_distance: The surgeon slows down over this last stretch (m).
-        end_threshold: Within this of C's end (m) the task holds the tip there.
+        end_threshold: Once the tip's tracked closest point is within this of C's end, along
+            C (m), the task holds the tip there.
         aim_gain: How fast the surgeon turns the shaft toward the line from the nostril to
             the tip (1/s).
         sway_deg: Amplitude of the surgeon's sideways levering of the shaft (deg).
