@@ -60,3 +60,14 @@ def make_mixed_arm() -> MultibodyPlant:
     Parser(plant).AddModelsFromString(mixed_arm_sdf(), "sdf")
     plant.Finalize()
     return plant
+
+
+def make_two_mixed_arms() -> MultibodyPlant:
+    """Two mixed arms, models ``left`` and ``right``, in one finalized continuous plant; each
+    file welds its arm to the world, so the two overlap and every frame name is in both."""
+    plant = MultibodyPlant(0.0)
+    for name in ("left", "right"):
+        (instance,) = Parser(plant, name).AddModelsFromString(mixed_arm_sdf(), "sdf")
+        plant.RenameModelInstance(instance, name)
+    plant.Finalize()
+    return plant

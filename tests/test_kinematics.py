@@ -6,7 +6,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vf_drake import FixtureError, ModelError, TaskFrame, TaskFrameEvaluator
 
-from mixed_arm import Q0, mixed_arm_sdf
+from mixed_arm import Q0, make_two_mixed_arms
 
 FRAMES = [
     TaskFrame("tip", "tool"),
@@ -96,21 +96,8 @@ def test_zero_axis_is_refused():
         TaskFrame("x", "tool", axis_F=(0.0, 0.0, 0.0))
 
 
-def _two_arms():
-    """Two mixed arms side by side: every frame name is in both models."""
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
-    plant = MultibodyPlant(0.0)
-    for name in ("left", "right"):
-        (instance,) = Parser(plant, name).AddModelsFromString(mixed_arm_sdf(), "sdf")
-        plant.RenameModelInstance(instance, name)  # its file welds it to the world
-    plant.Finalize()
-    return plant
-
-
 def test_a_frame_in_several_models_is_named_with_its_model():
-    plant = _two_arms()
+    plant = make_two_mixed_arms()
     with pytest.raises(ModelError) as info:
         TaskFrameEvaluator(plant, TaskFrame("x", "tool"))
     assert str(info.value) == (

@@ -121,6 +121,11 @@ class TaskFrameEvaluator:
     def name(self) -> str:
         return self.task_frame.name
 
+    @property
+    def body(self):
+        """The plant body the frame is fixed to."""
+        return self._body
+
     def Calc(self, plant_context) -> FrameKinematics:
         """Returns the frame's kinematics at the positions set in ``plant_context``."""
         pose = self.CalcPose(plant_context)

@@ -125,7 +125,12 @@ class VirtualFixtureProblem:
         phases: The phases of a multi-step task.
         joint_limits: Defaults to the plant's position and velocity limits.
         command_frame: The task frame whose spatial velocity the user's input commands;
-            defaults to the first fixture's frame.
+            defaults to the first fixture's frame. Task frames on its body, or on a body
+            welded to it, are given the same rigid motion (v_F = v_C + ω × p_CF). A frame on
+            any other body (a second robot's tool, or a link a joint moves relative to the
+            command frame) is not commanded by the input: its desired twist is zero, so its
+            fixtures still bound and correct it, and their free directions (a FollowInput on
+            it, a plane's tangent directions, a roll) hold it still.
         solver, solver_options, safety, unconstrained_first: See
             :class:`~vf_drake.program.FixtureProgram`.
         diagram: A built Diagram holding ``plant`` and the SceneGraph it is registered with
@@ -216,7 +221,16 @@ class VirtualFixtureProblem:
         self._phase_evaluators = [
             [(name, self._evaluators[name]) for name in names] for names in self._phase_frames
         ]
-        self._phase_fixtures = [[(f, f.frame.name) for f in p.fixtures] for p in self.phases]
+        # Which task frames move rigidly with the command frame: only those follow the input.
+        rigid = plant.GetBodiesWeldedTo(self._evaluators[self.command_frame.name].body)
+        rigid = {b.index() for b in rigid}
+        self._phase_fixtures = [
+            [
+                (f, f.frame.name, self._evaluators[f.frame.name].body.index() in rigid)
+                for f in p.fixtures
+            ]
+            for p in self.phases
+        ]
         # A goal whose measure is one of its phase's fixtures reads the error from that
         # fixture's rows instead of computing them again (suturing's align substeps).
         self._phase_goals = [
@@ -340,17 +354,18 @@ class VirtualFixtureProblem:
         return {name: ev.Calc(self._context) for name, ev in self._phase_evaluators[phase]}
 
     def _rows(self, phase, kinematics, V, turning: bool, period) -> list:
-        """Each fixture of ``phase``'s :class:`FixtureRows`, for the command frame's twist V."""
+        """Each fixture of ``phase``'s :class:`FixtureRows`, for the command frame's twist V
+        (zero for frames not rigidly attached to the command frame)."""
         command = self.command_frame.name
         p_WC = kinematics[command].p_WF
         shifted = {}
         rows = []
-        for fixture, frame in self._phase_fixtures[phase]:
+        for fixture, frame, rigid in self._phase_fixtures[phase]:
             kin = kinematics[frame]
             V_F = shifted.get(frame)
             if V_F is None:
-                V_F = V
-                if turning and frame != command:
+                V_F = V if rigid else self._zero6
+                if turning and rigid and frame != command:
                     # The same rigid motion seen at this frame: v_F = v_C + ω × p_CF.
                     V_F = V.copy()
                     V_F[3:] += cross3(V[:3], kin.p_WF - p_WC)
