@@ -472,7 +472,7 @@ REFUSED_ON_BUILD = [
         "no_joint",
         {},
         "robot: {initial_positions: {elbow: 0.1}}\n" + TASK,
-        "field 'robot.initial_positions.elbow': no such joint",
+        "field 'robot.initial_positions.elbow': no joint 'elbow'; valid choices: 'stage_x'",
     ),
     (
         "joint_past_limit",

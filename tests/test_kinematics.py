@@ -149,3 +149,31 @@ def test_task_frames_alike_are_equal_and_hash_alike():
     assert a == b and hash(a) == hash(b)
     assert a != TaskFrame("tip", "tool", RigidTransform([0.0, 0.0, 0.02]), model_instance="arm")
     assert a != TaskFrame("tip", "tool", X_PF, axis_F=(1.0, 0.0, 0.0), model_instance="arm")
+
+
+def test_joints_two_models_share_are_named_with_their_model(arm):
+    """Two copies of one arm: a rate limit for 'j1' had set the left arm's alone, silently;
+    'right::j1' was refused among eight unscoped names; a hold named "joint 'j2'"."""
+    from vf_drake import FixtureError, FollowInput, JointLimits, Status, VirtualFixtureProblem
+    from vf_drake.kinematics import joint_names
+
+    assert joint_names(arm) == [f"j{i}" for i in range(1, 8)]  # unique: plain names
+    assert joint_names(arm, scoped=True)[0] == "mixed_arm::j1"
+    plant = make_two_mixed_arms()
+    names = joint_names(plant)
+    assert names[:2] == ["left::j1", "left::j2"] and names[7:9] == ["right::j1", "right::j2"]
+    limits = JointLimits.FromPlant(plant, rates={"right::j1": 0.01})
+    assert limits.rate[7] == 0.01 and np.count_nonzero(limits.rate == 0.01) == 1
+    with pytest.raises(FixtureError) as info:
+        JointLimits.FromPlant(plant, rates={"j1": 0.01})
+    assert str(info.value) == (
+        "joint limits: cannot set a rate limit: joint 'j1' is in several models; name one: "
+        "'left::j1' or 'right::j1'"
+    )
+    assert JointLimits.FromPlant(arm, rates={"mixed_arm::j3": 0.01}).rate[2] == 0.01
+    problem = VirtualFixtureProblem(plant, [FollowInput("free", TaskFrame("t", "left::tool"))])
+    q = np.concatenate((Q0, Q0))
+    q[8] = 1.0  # right::j2, a prismatic joint with limits [-0.1, 0.3]
+    report = problem.Solve(q, np.zeros(6), 1e-3).report
+    assert report.status == Status.STATE_OUT_OF_RANGE
+    assert report.message.startswith("joint 'right::j2' reads 1")

@@ -145,7 +145,9 @@ def test_a_rate_limit_given_by_joint_name_replaces_the_models(arm, tip, tip_kine
     for seed in range(5):
         V = np.random.default_rng(seed).normal(size=6) * [1.5, 1.5, 1.5, 0.05, 0.05, 0.05]
         assert abs(problem.Solve(Q0, V, H).report.dq[2]) <= 0.01 * H * (1 + 1e-6)
-    with pytest.raises(FixtureError, match=r"no joint 'j9' to set a rate limit on; valid choices"):
+    with pytest.raises(
+        FixtureError, match=r"cannot set a rate limit: no joint 'j9'; valid choices"
+    ):
         JointLimits.FromPlant(arm, rates={"j9": 1.0})
 
 

@@ -217,7 +217,7 @@ def test_unknown_joint_lists_the_valid_names(tmp_path):
     path = _write(tmp_path, "robot: {initial_positions: {elbow: 0.1}}\n" + MINIMAL_TASK)
     with pytest.raises(
         ScenarioError,
-        match=r"'robot.initial_positions.elbow': no such joint; valid choices: 'stage_x'",
+        match=r"'robot.initial_positions.elbow': no joint 'elbow'; valid choices: 'stage_x'",
     ):
         MakeControlModel(LoadScenario(path))
 

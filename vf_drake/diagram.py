@@ -35,11 +35,11 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
-from vf_drake.errors import FixtureError, ScenarioError, format_choices
+from vf_drake.errors import FixtureError, ScenarioError
 from vf_drake.fixtures import JointLimits
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
-from vf_drake.kinematics import TaskFrame, joint_names
+from vf_drake.kinematics import TaskFrame, joint_names, joint_position_index
 from vf_drake.robot_systems import AddEncoderNoise, AddServoFeedforward, KinematicRobot
 from vf_drake.scene import AddScene, InitialPositions
 from vf_drake.sequencer import Sequencer
@@ -303,14 +303,12 @@ def ControlJointLimits(scenario, plant) -> JointLimits:
     """
     robot = scenario.robot
     origin = getattr(scenario, "source_path", "")
-    names = joint_names(plant)
     for name in robot.rate_limits or {}:
-        if name not in names:
+        try:
+            joint_position_index(plant, name)
+        except FixtureError as e:
             where = f"{origin}: " if origin else ""
-            raise ScenarioError(
-                f"{where}field 'robot.rate_limits.{name}': no joint '{name}'; valid choices: "
-                f"{format_choices(names)}"
-            )
+            raise ScenarioError(f"{where}field 'robot.rate_limits.{name}': {e}") from None
     try:
         return JointLimits.FromPlant(
             plant,

@@ -258,12 +258,45 @@ def check_one_dof_joints(plant) -> None:
         )
 
 
-def joint_names(plant) -> list[str]:
-    """Returns the name of the joint that owns each position of the plant, shape (nq,)."""
+def joint_names(plant, *, scoped: bool = False) -> list[str]:
+    """Returns the name of the joint that owns each position of the plant, shape (nq,).
+
+    A joint whose name another model instance's joint also has (two copies of one arm) is
+    named ``model::joint``; a unique one by its name alone, or also so with ``scoped=True``.
+    A joint of several positions gets ``_0``, ``_1``, … after its name.
+    """
+    joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
+    counts = {}
+    for joint in joints:
+        counts[joint.name()] = counts.get(joint.name(), 0) + 1
     names = [f"q{i}" for i in range(plant.num_positions())]
-    for i in range(plant.num_joints()):
-        joint = plant.get_joint(JointIndex(i))
+    for joint in joints:
+        name = joint.name()
+        if scoped or counts[name] > 1:
+            name = f"{plant.GetModelInstanceName(joint.model_instance())}::{name}"
         for k in range(joint.num_positions()):
             suffix = f"_{k}" if joint.num_positions() > 1 else ""
-            names[joint.position_start() + k] = joint.name() + suffix
+            names[joint.position_start() + k] = name + suffix
     return names
+
+
+def joint_position_index(plant, name: str) -> int:
+    """The index in q of the joint position called ``name``: a name of :func:`joint_names`, or
+    ``model::joint`` for any joint.
+
+    Raises:
+        FixtureError: No joint has that name (the valid names are listed), or joints of
+            several models do (their scoped names are listed).
+    """
+    names = joint_names(plant)
+    if name in names:
+        return names.index(name)
+    scoped = joint_names(plant, scoped=True)
+    if name in scoped:
+        return scoped.index(name)
+    several = [s for s, plain in zip(scoped, names) if s == plain and s.endswith(f"::{name}")]
+    if several:
+        raise FixtureError(
+            f"joint '{name}' is in several models; name one: {format_choices(several)}"
+        )
+    raise FixtureError(f"no joint '{name}'; valid choices: {format_choices(names)}")

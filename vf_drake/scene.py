@@ -19,8 +19,8 @@ from pydrake.multibody.tree import ModelInstanceIndex
 
 from vf_drake.checks import pose
 from vf_drake.clearance.moving_half_spaces import MovingHalfSpaceMessage, MovingHalfSpaces
-from vf_drake.errors import ModelError, ScenarioError, first_line, format_choices
-from vf_drake.kinematics import _find_frame, joint_names
+from vf_drake.errors import FixtureError, ModelError, ScenarioError, first_line, format_choices
+from vf_drake.kinematics import _find_frame, joint_names, joint_position_index
 from vf_drake.model_paths import MODELS_DIR, PACKAGE_NAME, MakeParser
 
 
@@ -208,12 +208,10 @@ def InitialPositions(plant: MultibodyPlant, scenario) -> np.ndarray:
     lower = plant.GetPositionLowerLimits()
     upper = plant.GetPositionUpperLimits()
     for joint, value in scenario.robot.initial_positions.items():
-        if joint not in names:
-            raise ScenarioError(
-                f"field 'robot.initial_positions.{joint}': no such joint; valid choices: "
-                f"{format_choices(names)}"
-            )
-        i = names.index(joint)
+        try:
+            i = joint_position_index(plant, joint)
+        except FixtureError as e:
+            raise ScenarioError(f"field 'robot.initial_positions.{joint}': {e}") from None
         if not lower[i] <= value <= upper[i]:
             raise ScenarioError(
                 f"field 'robot.initial_positions.{joint}': {value:g} is outside the joint's "
