@@ -177,3 +177,23 @@ def test_joints_two_models_share_are_named_with_their_model(arm):
     report = problem.Solve(q, np.zeros(6), 1e-3).report
     assert report.status == Status.STATE_OUT_OF_RANGE
     assert report.message.startswith("joint 'right::j2' reads 1")
+
+
+def test_a_plant_with_no_joints_is_refused():
+    """A weld-only plant had built, then failed in the program with numpy's "zero-size array
+    to reduction operation minimum"."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vf_drake import StayOnPoint, VirtualFixtureProblem
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(
+        '<robot name="welded"><link name="base"/><link name="tool"/><joint name="f" '
+        'type="fixed"><parent link="base"/><child link="tool"/></joint></robot>',
+        "urdf",
+    )
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    with pytest.raises(ModelError, match=r"^the controlled plant has no joints to control"):
+        VirtualFixtureProblem(plant, [StayOnPoint("p", TaskFrame("tip", "tool"), [0, 0, 0])])

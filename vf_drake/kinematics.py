@@ -234,10 +234,15 @@ STEPPABLE_JOINT_TYPES = ("revolute", "prismatic", "planar", "universal", "screw"
 
 
 def check_one_dof_joints(plant) -> None:
-    """Raises ``ModelError`` unless the plant is finalized and q̇ = v for it (every joint of a
-    type in :data:`STEPPABLE_JOINT_TYPES`), naming the first joint that is not."""
+    """Raises ``ModelError`` unless the plant is finalized, has a joint to control and q̇ = v
+    for it (every joint of a type in :data:`STEPPABLE_JOINT_TYPES`), naming the first joint
+    that is not."""
     if not plant.is_finalized():
         raise ModelError("the controlled plant must be finalized first (plant.Finalize())")
+    if plant.num_positions() == 0:
+        raise ModelError(
+            "the controlled plant has no joints to control (every body is welded to the world)"
+        )
     for i in plant.GetJointIndices():
         joint = plant.get_joint(i)
         if joint.type_name() not in STEPPABLE_JOINT_TYPES:
