@@ -102,18 +102,31 @@ def test_non_finite_fixture_target_holds_and_names_the_fixture(arm, tip):
     _assert_holds(problem.Solve(Q0, np.zeros(6), H), Status.NON_FINITE, ("curve",))
 
 
-def test_frame_that_cannot_move_is_near_singular(arm, tip_kinematics):
-    base = TaskFrame("base_point", "link0")
-    problem = VirtualFixtureProblem(arm, [StayOnPoint("stuck", base, [0, 0, 0])])
+def test_frame_that_cannot_translate_is_near_singular(arm, tip_kinematics):
+    # On the first joint's axis: j1 turns it, no joint moves its origin.
+    axis_point = TaskFrame("axis_point", "link1")
+    problem = VirtualFixtureProblem(arm, [StayOnPoint("stuck", axis_point, [0, 0, 0.1])])
     result = problem.Solve(Q0, np.zeros(6), H)
     _assert_holds(result, Status.NEAR_SINGULAR, ("stuck",))
     assert "lost rank" in result.report.message
 
 
-def test_singular_check_can_be_disabled(arm):
+def test_a_task_frame_fixed_to_the_world_is_refused(arm, tip):
+    """It had built, then held every tick as near-singular."""
     base = TaskFrame("base_point", "link0")
+    message = r"^task frame 'base_point' \(on 'link0'\) is not moved by any joint of the plant"
+    with pytest.raises(FixtureError, match=message):
+        VirtualFixtureProblem(arm, [StayOnPoint("stuck", base, [0, 0, 0])])
+    with pytest.raises(FixtureError, match=message):
+        VirtualFixtureProblem(arm, [FollowInput("hand", tip)], command_frame=base)
+
+
+def test_singular_check_can_be_disabled(arm):
+    axis_point = TaskFrame("axis_point", "link1")
     problem = VirtualFixtureProblem(
-        arm, [StayOnPoint("stuck", base, [0, 0, 0])], safety=SafetyLimits(min_singular_value=0)
+        arm,
+        [StayOnPoint("stuck", axis_point, [0, 0, 0.1])],
+        safety=SafetyLimits(min_singular_value=0),
     )
     assert problem.Solve(Q0, np.zeros(6), H).report.status == Status.OK
 

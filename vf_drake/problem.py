@@ -121,7 +121,9 @@ class VirtualFixtureProblem:
             are controlled, and q̇ = v for each (revolute, prismatic, planar, universal or screw
             joints; a ball, RPY or free joint is refused, naming it). It is only read; the
             problem owns its context.
-        fixtures: The fixtures of a single-phase task. Give either this or ``phases``.
+        fixtures: The fixtures of a single-phase task. Give either this or ``phases``. Their
+            task frames, and the command frame, must be on bodies a joint moves (one fixed to
+            the world is refused: its every tick would hold as near-singular).
         phases: The phases of a multi-step task.
         joint_limits: Defaults to the plant's position and velocity limits.
         command_frame: The task frame whose spatial velocity the user's input commands;
@@ -182,6 +184,18 @@ class VirtualFixtureProblem:
                 raise FixtureError(f"two different task frames are both named '{frame.name}'")
             if known is None:
                 self._evaluators[frame.name] = TaskFrameEvaluator(plant, frame)
+        # A frame no joint moves has a zero Jacobian: every tick would hold, near-singular. A
+        # fixture that queries geometry builds its rows from that, not from its frame.
+        moved = [self.command_frame] + [
+            f.frame for p in self.phases for f in p.fixtures if not f.uses_geometry
+        ]
+        for frame in moved:
+            if plant.IsAnchored(self._evaluators[frame.name].body):
+                raise FixtureError(
+                    f"task frame '{frame.name}' (on '{frame.parent_frame}') is not moved by any "
+                    "joint of the plant: it is fixed to the world; a task frame must be on the "
+                    "robot's moving links or the tool"
+                )
         self.programs = [
             FixtureProgram(
                 p.fixtures,
