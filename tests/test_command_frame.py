@@ -1,8 +1,10 @@
 """The command frame: which task frames the user's input moves."""
 
 import numpy as np
+import pytest
 
 from vf_drake import (
+    FixtureError,
     FollowInput,
     MaintainDirection,
     Status,
@@ -43,3 +45,9 @@ def test_a_second_robots_frame_is_not_driven_by_the_first_robots_input():
         q = q + result.report.dq
     assert np.abs(q[:7] - q0[:7]).max() > 0.05  # the left arm rolled its tool
     np.testing.assert_allclose(q[7:], q0[7:], atol=1e-9)
+
+
+def test_a_command_frame_that_is_not_a_task_frame_is_refused(arm, tip):
+    """A frame's name had failed with "'str' object has no attribute 'name'"."""
+    with pytest.raises(FixtureError, match=r"^command_frame must be a TaskFrame; got a str$"):
+        VirtualFixtureProblem(arm, [FollowInput("hand", tip)], command_frame="tip")

@@ -126,13 +126,14 @@ class VirtualFixtureProblem:
             the world is refused: its every tick would hold as near-singular).
         phases: The phases of a multi-step task.
         joint_limits: Defaults to the plant's position and velocity limits.
-        command_frame: The task frame whose spatial velocity the user's input commands;
-            defaults to the first fixture's frame. Task frames on its body, or on a body
-            welded to it, are given the same rigid motion (v_F = v_C + ω × p_CF). A frame on
-            any other body (a second robot's tool, or a link a joint moves relative to the
-            command frame) is not commanded by the input: its desired twist is zero, so its
-            fixtures still bound and correct it, and their free directions (a FollowInput on
-            it, a plane's tangent directions, a roll) hold it still.
+        command_frame: The task frame whose spatial velocity the user's input commands (a
+            :class:`~vf_drake.kinematics.TaskFrame`); defaults to the first fixture's frame.
+            Task frames on its body, or on a body welded to it, are given the same rigid
+            motion (v_F = v_C + ω × p_CF). A frame on any other body (a second robot's tool,
+            or a link a joint moves relative to the command frame) is not commanded by the
+            input: its desired twist is zero, so its fixtures still bound and correct it, and
+            their free directions (a FollowInput on it, a plane's tangent directions, a roll)
+            hold it still.
         solver, solver_options, safety, unconstrained_first: See
             :class:`~vf_drake.program.FixtureProgram`.
         diagram: A built Diagram holding ``plant`` and the SceneGraph it is registered with
@@ -173,6 +174,10 @@ class VirtualFixtureProblem:
             )
         self.fixtures = _unique_fixtures(self.phases)
         self._fixture_index = {f.name: i for i, f in enumerate(self.fixtures)}
+        if command_frame is not None and not isinstance(command_frame, TaskFrame):
+            raise FixtureError(
+                f"command_frame must be a TaskFrame; got a {type(command_frame).__name__}"
+            )
         self.command_frame = command_frame or self.phases[0].fixtures[0].frame
         frames = [self.command_frame]
         for p in self.phases:
