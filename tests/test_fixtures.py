@@ -299,6 +299,15 @@ def test_motion_along_free_directions_is_proportional_to_input(arm, tip, tip_kin
     assert moved[1] == pytest.approx(2 * moved[0], rel=0.01)
 
 
+def test_a_planes_band_names_on_plane_tolerance(tip):
+    """It had been reported as "tolerance", an argument StayAbovePlane does not take."""
+    message = r"^fixture 'pl': on_plane_tolerance must be ≥ 0; got -1.0$"
+    with pytest.raises(FixtureError, match=message):
+        StayAbovePlane("pl", tip, [0, 0, 0], [0, 0, 1], on_plane_tolerance=-1)
+    with pytest.raises(FixtureError, match=r"on_plane_tolerance must be a number; got '1'"):
+        StayAbovePlane("pl", tip, [0, 0, 0], [0, 0, 1], on_plane_tolerance="1")
+
+
 def test_fixture_parameters_are_validated(tip):
     with pytest.raises(FixtureError, match="tolerance must be ≥ 0"):
         StayOnPoint("p", tip, [0, 0, 0], tolerance=-1)
