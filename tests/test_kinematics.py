@@ -6,7 +6,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vf_drake import FixtureError, ModelError, TaskFrame, TaskFrameEvaluator
 
-from mixed_arm import Q0, make_two_mixed_arms
+from mixed_arm import Q0, make_two_mixed_arms, mixed_arm_sdf
 
 FRAMES = [
     TaskFrame("tip", "tool"),
@@ -89,6 +89,25 @@ def test_unknown_frame_lists_valid_choices(arm):
 def test_unknown_model_instance_is_named(arm):
     with pytest.raises(ModelError, match=r"no model instance 'ghost'.*'mixed_arm'"):
         TaskFrameEvaluator(arm, TaskFrame("x", "tool", model_instance="ghost"))
+
+
+def test_a_frame_of_another_model_names_the_models_that_have_it():
+    """It had said "no body or frame named 'tool' in the plant", listing 'tool'."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(mixed_arm_sdf(), "sdf")
+    Parser(plant).AddModelsFromString('<robot name="phantom"><link name="block"/></robot>', "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("block"))
+    plant.Finalize()
+    with pytest.raises(ModelError) as info:
+        TaskFrameEvaluator(plant, TaskFrame("x", "tool", model_instance="phantom"))
+    assert str(info.value) == (
+        "no body or frame named 'tool' in model 'phantom'; it is in 'mixed_arm'"
+    )
+    with pytest.raises(ModelError, match=r"^no body or frame named 'tool' in model 'phantom'"):
+        TaskFrameEvaluator(plant, TaskFrame("x", "phantom::tool"))
 
 
 def test_zero_axis_is_refused():

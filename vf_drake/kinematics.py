@@ -179,6 +179,11 @@ def _find_frame(plant, name: str, model_instance: str | None):
     model instance), with a clear error if it is absent or several models have one."""
     if model_instance is None and "::" in name:
         model_instance, _, name = name.rpartition("::")
+    owners = [
+        ModelInstanceIndex(i)
+        for i in range(plant.num_model_instances())
+        if plant.HasFrameNamed(name, ModelInstanceIndex(i))
+    ]
     if model_instance is not None:
         if not plant.HasModelInstanceNamed(model_instance):
             instances = [
@@ -191,12 +196,13 @@ def _find_frame(plant, name: str, model_instance: str | None):
         instance = plant.GetModelInstanceByName(model_instance)
         if plant.HasFrameNamed(name, instance):
             return plant.GetFrameByName(name, instance)
+        if owners:
+            models = [plant.GetModelInstanceName(i) for i in owners]
+            raise ModelError(
+                f"no body or frame named '{name}' in model '{model_instance}'; it is in "
+                f"{format_choices(models)}"
+            )
     else:
-        owners = [
-            ModelInstanceIndex(i)
-            for i in range(plant.num_model_instances())
-            if plant.HasFrameNamed(name, ModelInstanceIndex(i))
-        ]
         if len(owners) == 1:
             return plant.GetFrameByName(name, owners[0])
         if owners:
