@@ -302,6 +302,18 @@ def test_a_phase_of_the_wrong_type_is_an_error_and_one_out_of_range_a_hold(
         problem.Solve(Q0, np.zeros(6), H, phase="0")
     held = problem.Solve(Q0, np.zeros(6), H, phase=5).report
     assert held.status == Status.INPUT_INVALID and held.message == "phase 5 is not in 0..0"
+    with pytest.raises(FixtureError, match="phase must be an int; got 'a'"):
+        problem.Errors(Q0, phase="a")  # had raised a raw TypeError from the range test
+    assert np.isnan(problem.Errors(Q0, phase=5)[0]).all()
+
+
+def test_frame_kinematics_of_no_task_frame_names_the_task_frames(arm, tip):
+    """A plant frame's name (the tip's parent) had raised a bare KeyError: 'tool'."""
+    problem = VirtualFixtureProblem(arm, [FollowInput("hand", tip)])
+    with pytest.raises(
+        FixtureError, match=r"^no task frame named 'tool' in the problem; valid choices: 'tip'$"
+    ):
+        problem.FrameKinematics(Q0, "tool")
 
 
 @pytest.mark.parametrize(

@@ -17,7 +17,7 @@ from numbers import Real
 import numpy as np
 
 from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
-from vf_drake.errors import FixtureError
+from vf_drake.errors import FixtureError, format_choices
 from vf_drake.fixtures.base import Fixture
 from vf_drake.fixtures.joint_limits import JointLimits
 from vf_drake.geometry import cross3
@@ -294,8 +294,7 @@ class VirtualFixtureProblem:
                 caller's error, not the robot's. Non-finite values are not: they hold, as
                 ``NON_FINITE``.
         """
-        if not isinstance(phase, (int, np.integer)) or isinstance(phase, bool):
-            raise FixtureError(f"phase must be an int; got {phase!r}")
+        _check_phase_type(phase)
         # Flags are bools: a truthy 0.3 or "False" had relaxed the tolerances or moved the robot.
         if not isinstance(relax, (bool, np.bool_)) or not isinstance(
             input_valid, (bool, np.bool_)
@@ -358,7 +357,11 @@ class VirtualFixtureProblem:
             ``(fixture_errors, goal_errors)``, shapes (F,) and (G,) as in :class:`TickResult`;
             NaN where a fixture is not in ``phase``, and everywhere if q is not finite or the
             phase does not exist.
+
+        Raises:
+            FixtureError: q or the phase is malformed (a shape, a type).
         """
+        _check_phase_type(phase)
         q = checked_positions(q, self._n)
         if not (0 <= phase < len(self.phases) and math.isfinite(float(q.sum()))):
             return self._no_errors.copy(), np.full_like(self._no_goals, math.nan)
@@ -436,12 +439,34 @@ class VirtualFixtureProblem:
         return np.zeros(self.num_joints)
 
     def FrameKinematics(self, q: np.ndarray, frame_name: str) -> FrameKinematics:
-        """Returns the named task frame's kinematics at q (for metrics and visualization)."""
+        """Returns the named task frame's kinematics at q (for metrics and visualization).
+
+        Args:
+            q: Joint positions (rad or m), shape (n,).
+            frame_name: The name of one of the problem's task frames (a fixture's, a goal's
+                or the command frame), not of a plant frame.
+
+        Raises:
+            FixtureError: No task frame of the problem has that name (the names are listed),
+                or q is malformed.
+        """
+        evaluator = self._evaluators.get(frame_name)
+        if evaluator is None:
+            raise FixtureError(
+                f"no task frame named {frame_name!r} in the problem; valid choices: "
+                f"{format_choices(sorted(self._evaluators))}"
+            )
         self.plant.SetPositions(self._context, checked_positions(q, self._n))
-        return self._evaluators[frame_name].Calc(self._context)
+        return evaluator.Calc(self._context)
 
     def fixture_names(self) -> list[str]:
         return [f.name for f in self.fixtures]
+
+
+def _check_phase_type(phase) -> None:
+    """Raises FixtureError unless ``phase`` is an int (numpy's too, not a bool)."""
+    if not isinstance(phase, (int, np.integer)) or isinstance(phase, bool):
+        raise FixtureError(f"phase must be an int; got {phase!r}")
 
 
 def _index_of(fixture, fixtures) -> int | None:

@@ -10,6 +10,8 @@ from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain, PassThrough, RandomSource
 
+from vf_drake.errors import FixtureError
+
 _log = logging.getLogger("vf_drake")
 
 
@@ -238,7 +240,7 @@ def WarnIfNoiseDrifts(problem, q0, std: float, period: float) -> list[str]:
             continue
         try:
             J = problem.FrameKinematics(q0, fixture.frame.name).J_WF
-        except KeyError:  # a frame the problem does not evaluate (a keep-clear pair's)
+        except FixtureError:  # a frame the problem does not evaluate (a keep-clear pair's)
             continue
         rows = J[:3] if fixture.acts_on == "rotation" else J[3:]
         sigma = std * float(np.linalg.norm(rows))
