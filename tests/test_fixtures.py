@@ -353,8 +353,23 @@ def test_fixture_parameters_are_validated(tip):
         (lambda tip: TaskFrame("t", 5), "TaskFrame 't': parent_frame must be a frame's name"),
         (lambda tip: TaskFrame("t", "tool", X_PF=[0, 0, 1]), "X_PF must be a RigidTransform"),
         (lambda tip: TaskFrame("t", "tool", model_instance=3), "model_instance must be a model"),
+        # Cast, its imaginary part dropped with only a ComplexWarning.
+        (
+            lambda tip: StayOnPoint("p", tip, np.array([0.01j, 0, 0])),
+            "point_W must be 3 finite numbers",
+        ),
     ],
-    ids=["bool", "string", "angle_string", "line_2d", "axis_2d", "parent", "pose", "instance"],
+    ids=[
+        "bool",
+        "string",
+        "angle_string",
+        "line_2d",
+        "axis_2d",
+        "parent",
+        "pose",
+        "instance",
+        "complex_point",
+    ],
 )
 def test_a_number_or_vector_of_the_wrong_kind_is_refused_when_made(tip, make, message):
     with pytest.raises(FixtureError, match=message):

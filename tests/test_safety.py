@@ -203,18 +203,31 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
     [
         (Q0[:-1], np.zeros(6), H, r"q must have shape \(7,\); got \(6,\)"),
         (Q0[:, None], np.zeros(6), H, r"q must have shape \(7,\); got \(7, 1\)"),
-        ("abc", np.zeros(6), H, r"q must be 7 numbers \(rad or m\); got 'abc'"),
+        ("abc", np.zeros(6), H, r"q must be 7 real numbers \(rad or m\); got 'abc'"),
+        # A complex q or V had been cast, its imaginary part dropped with only a warning.
+        (
+            Q0 + 1j,
+            np.zeros(6),
+            H,
+            r"q must be 7 real numbers \(rad or m\); got array\(\[ 0.3 \+1.j",
+        ),
+        (
+            Q0,
+            np.zeros(6) + 0j,
+            H,
+            r"V_user must be 6 real numbers, \[ω; v\]; got array\(\[0.\+0.j",
+        ),
         (
             [0.1, [1, 2]] + [0.0] * 5,
             np.zeros(6),
             H,
-            r"q must be 7 numbers \(rad or m\); got \[0.1",
+            r"q must be 7 real numbers \(rad or m\); got \[0.1",
         ),
         (Q0, np.zeros(5), H, r"V_user must be \[ω; v\], shape \(6,\); got \(5,\)"),
         (Q0, None, H, r"V_user must be \[ω; v\], shape \(6,\); got \(\)"),
         # Checked before the reading: a caller's error is not hidden by a NaN q's hold.
         (Q0 * math.nan, np.zeros(3), H, r"V_user must be \[ω; v\], shape \(6,\); got \(3,\)"),
-        (Q0, "abc", H, "V_user must be 6 numbers, \\[ω; v\\]; got 'abc'"),
+        (Q0, "abc", H, "V_user must be 6 real numbers, \\[ω; v\\]; got 'abc'"),
         (Q0, np.zeros(6), 0.0, "the period must be finite and > 0 s; got 0.0"),
         (Q0, np.zeros(6), math.nan, "the period must be finite and > 0 s; got nan"),
         (Q0, np.zeros(6), None, "the period must be finite and > 0 s; got None"),

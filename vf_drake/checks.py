@@ -77,6 +77,18 @@ def _vector_rule(size: int) -> str:
     return f"must be {size} finite numbers of magnitude ≤ {MAX_SETTING:g}"
 
 
+def real_array(value) -> np.ndarray:
+    """``value`` as a float array (any shape).
+
+    Raises:
+        TypeError: ``value`` is complex (numpy would drop the imaginary part, with only a
+            ComplexWarning), or not numbers at all (or ValueError, as numpy raises).
+    """
+    if np.iscomplexobj(value):
+        raise TypeError("complex values are not joint positions, lengths or velocities")
+    return np.asarray(value, dtype=float)
+
+
 def finite_vector(value, what: str, size: int = 3, *, error=None) -> np.ndarray:
     """``value`` as a float array of shape (size,), if its components are finite numbers of
     magnitude ≤ :data:`MAX_SETTING`.
@@ -91,7 +103,7 @@ def finite_vector(value, what: str, size: int = 3, *, error=None) -> np.ndarray:
         error: ``"{what} must be 3 finite numbers of magnitude ≤ 1e+06; got [...]"``.
     """
     try:
-        v = np.asarray(value, dtype=float).reshape(-1)
+        v = real_array(value).reshape(-1)
     except (TypeError, ValueError):
         v = None
     if v is None or v.shape != (size,) or not np.all(np.abs(v) <= MAX_SETTING):

@@ -20,7 +20,7 @@ from pydrake.multibody.tree import (
     ModelInstanceIndex,
 )
 
-from vf_drake.checks import finite_vector
+from vf_drake.checks import finite_vector, real_array
 from vf_drake.errors import FixtureError, ModelError, format_choices
 from vf_drake.geometry import unit
 
@@ -163,12 +163,13 @@ def checked_positions(q, n: int) -> np.ndarray:
     """q as a float array of shape (n,), for ``SetPositions``.
 
     Raises:
-        FixtureError: q has another shape; Drake's ``SetPositions`` would abort the process.
+        FixtureError: q has another shape (Drake's ``SetPositions`` would abort the process),
+            or is not real numbers (a complex q is refused, not cast).
     """
     try:
-        q = np.asarray(q, dtype=float)
+        q = real_array(q)
     except (TypeError, ValueError):
-        raise FixtureError(f"q must be {n} numbers (rad or m); got {q!r:.80}") from None
+        raise FixtureError(f"q must be {n} real numbers (rad or m); got {q!r:.80}") from None
     if q.shape != (n,):
         raise FixtureError(f"q must have shape ({n},); got {q.shape}")
     return q

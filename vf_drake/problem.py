@@ -16,7 +16,7 @@ from numbers import Real
 
 import numpy as np
 
-from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
+from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive, real_array
 from vf_drake.errors import FixtureError, format_choices
 from vf_drake.fixtures.base import Fixture
 from vf_drake.fixtures.joint_limits import JointLimits
@@ -303,9 +303,9 @@ class VirtualFixtureProblem:
             value = relax if which == "relax" else input_valid
             raise FixtureError(f"{which} must be True or False; got {value!r}")
         try:
-            V_user = np.asarray(V_user, dtype=float)
+            V_user = real_array(V_user)
         except (TypeError, ValueError):
-            raise FixtureError(f"V_user must be 6 numbers, [ω; v]; got {V_user!r}") from None
+            raise FixtureError(f"V_user must be 6 real numbers, [ω; v]; got {V_user!r}") from None
         if V_user.shape != (6,):
             raise FixtureError(f"V_user must be [ω; v], shape (6,); got {V_user.shape}")
         if not 0 <= phase < len(self.phases):
