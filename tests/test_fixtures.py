@@ -299,6 +299,15 @@ def test_motion_along_free_directions_is_proportional_to_input(arm, tip, tip_kin
     assert moved[1] == pytest.approx(2 * moved[0], rel=0.01)
 
 
+def test_a_planes_band_names_on_plane_tolerance(tip):
+    """It had been reported as "tolerance", an argument StayAbovePlane does not take."""
+    message = r"^fixture 'pl': on_plane_tolerance must be ≥ 0; got -1.0$"
+    with pytest.raises(FixtureError, match=message):
+        StayAbovePlane("pl", tip, [0, 0, 0], [0, 0, 1], on_plane_tolerance=-1)
+    with pytest.raises(FixtureError, match=r"on_plane_tolerance must be a number; got '1'"):
+        StayAbovePlane("pl", tip, [0, 0, 0], [0, 0, 1], on_plane_tolerance="1")
+
+
 def test_fixture_parameters_are_validated(tip):
     with pytest.raises(FixtureError, match="tolerance must be ≥ 0"):
         StayOnPoint("p", tip, [0, 0, 0], tolerance=-1)
@@ -344,8 +353,23 @@ def test_fixture_parameters_are_validated(tip):
         (lambda tip: TaskFrame("t", 5), "TaskFrame 't': parent_frame must be a frame's name"),
         (lambda tip: TaskFrame("t", "tool", X_PF=[0, 0, 1]), "X_PF must be a RigidTransform"),
         (lambda tip: TaskFrame("t", "tool", model_instance=3), "model_instance must be a model"),
+        # Cast, its imaginary part dropped with only a ComplexWarning.
+        (
+            lambda tip: StayOnPoint("p", tip, np.array([0.01j, 0, 0])),
+            "point_W must be 3 finite numbers",
+        ),
     ],
-    ids=["bool", "string", "angle_string", "line_2d", "axis_2d", "parent", "pose", "instance"],
+    ids=[
+        "bool",
+        "string",
+        "angle_string",
+        "line_2d",
+        "axis_2d",
+        "parent",
+        "pose",
+        "instance",
+        "complex_point",
+    ],
 )
 def test_a_number_or_vector_of_the_wrong_kind_is_refused_when_made(tip, make, message):
     with pytest.raises(FixtureError, match=message):

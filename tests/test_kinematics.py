@@ -6,7 +6,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vf_drake import FixtureError, ModelError, TaskFrame, TaskFrameEvaluator
 
-from mixed_arm import Q0, mixed_arm_sdf
+from mixed_arm import Q0, make_two_mixed_arms, mixed_arm_sdf
 
 FRAMES = [
     TaskFrame("tip", "tool"),
@@ -91,26 +91,32 @@ def test_unknown_model_instance_is_named(arm):
         TaskFrameEvaluator(arm, TaskFrame("x", "tool", model_instance="ghost"))
 
 
+def test_a_frame_of_another_model_names_the_models_that_have_it():
+    """It had said "no body or frame named 'tool' in the plant", listing 'tool'."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(mixed_arm_sdf(), "sdf")
+    Parser(plant).AddModelsFromString('<robot name="phantom"><link name="block"/></robot>', "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("block"))
+    plant.Finalize()
+    with pytest.raises(ModelError) as info:
+        TaskFrameEvaluator(plant, TaskFrame("x", "tool", model_instance="phantom"))
+    assert str(info.value) == (
+        "no body or frame named 'tool' in model 'phantom'; it is in 'mixed_arm'"
+    )
+    with pytest.raises(ModelError, match=r"^no body or frame named 'tool' in model 'phantom'"):
+        TaskFrameEvaluator(plant, TaskFrame("x", "phantom::tool"))
+
+
 def test_zero_axis_is_refused():
     with pytest.raises(FixtureError, match="axis_F must be a finite, non-zero vector"):
         TaskFrame("x", "tool", axis_F=(0.0, 0.0, 0.0))
 
 
-def _two_arms():
-    """Two mixed arms side by side: every frame name is in both models."""
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
-    plant = MultibodyPlant(0.0)
-    for name in ("left", "right"):
-        (instance,) = Parser(plant, name).AddModelsFromString(mixed_arm_sdf(), "sdf")
-        plant.RenameModelInstance(instance, name)  # its file welds it to the world
-    plant.Finalize()
-    return plant
-
-
 def test_a_frame_in_several_models_is_named_with_its_model():
-    plant = _two_arms()
+    plant = make_two_mixed_arms()
     with pytest.raises(ModelError) as info:
         TaskFrameEvaluator(plant, TaskFrame("x", "tool"))
     assert str(info.value) == (
@@ -162,3 +168,51 @@ def test_task_frames_alike_are_equal_and_hash_alike():
     assert a == b and hash(a) == hash(b)
     assert a != TaskFrame("tip", "tool", RigidTransform([0.0, 0.0, 0.02]), model_instance="arm")
     assert a != TaskFrame("tip", "tool", X_PF, axis_F=(1.0, 0.0, 0.0), model_instance="arm")
+
+
+def test_joints_two_models_share_are_named_with_their_model(arm):
+    """Two copies of one arm: a rate limit for 'j1' had set the left arm's alone, silently;
+    'right::j1' was refused among eight unscoped names; a hold named "joint 'j2'"."""
+    from vf_drake import FixtureError, FollowInput, JointLimits, Status, VirtualFixtureProblem
+    from vf_drake.kinematics import joint_names
+
+    assert joint_names(arm) == [f"j{i}" for i in range(1, 8)]  # unique: plain names
+    assert joint_names(arm, scoped=True)[0] == "mixed_arm::j1"
+    plant = make_two_mixed_arms()
+    names = joint_names(plant)
+    assert names[:2] == ["left::j1", "left::j2"] and names[7:9] == ["right::j1", "right::j2"]
+    limits = JointLimits.FromPlant(plant, rates={"right::j1": 0.01})
+    assert limits.rate[7] == 0.01 and np.count_nonzero(limits.rate == 0.01) == 1
+    with pytest.raises(FixtureError) as info:
+        JointLimits.FromPlant(plant, rates={"j1": 0.01})
+    assert str(info.value) == (
+        "joint limits: cannot set a rate limit: joint 'j1' is in several models; name one: "
+        "'left::j1' or 'right::j1'"
+    )
+    assert JointLimits.FromPlant(arm, rates={"mixed_arm::j3": 0.01}).rate[2] == 0.01
+    problem = VirtualFixtureProblem(plant, [FollowInput("free", TaskFrame("t", "left::tool"))])
+    q = np.concatenate((Q0, Q0))
+    q[8] = 1.0  # right::j2, a prismatic joint with limits [-0.1, 0.3]
+    report = problem.Solve(q, np.zeros(6), 1e-3).report
+    assert report.status == Status.STATE_OUT_OF_RANGE
+    assert report.message.startswith("joint 'right::j2' reads 1")
+
+
+def test_a_plant_with_no_joints_is_refused():
+    """A weld-only plant had built, then failed in the program with numpy's "zero-size array
+    to reduction operation minimum"."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vf_drake import StayOnPoint, VirtualFixtureProblem
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(
+        '<robot name="welded"><link name="base"/><link name="tool"/><joint name="f" '
+        'type="fixed"><parent link="base"/><child link="tool"/></joint></robot>',
+        "urdf",
+    )
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    with pytest.raises(ModelError, match=r"^the controlled plant has no joints to control"):
+        VirtualFixtureProblem(plant, [StayOnPoint("p", TaskFrame("tip", "tool"), [0, 0, 0])])

@@ -102,18 +102,31 @@ def test_non_finite_fixture_target_holds_and_names_the_fixture(arm, tip):
     _assert_holds(problem.Solve(Q0, np.zeros(6), H), Status.NON_FINITE, ("curve",))
 
 
-def test_frame_that_cannot_move_is_near_singular(arm, tip_kinematics):
-    base = TaskFrame("base_point", "link0")
-    problem = VirtualFixtureProblem(arm, [StayOnPoint("stuck", base, [0, 0, 0])])
+def test_frame_that_cannot_translate_is_near_singular(arm, tip_kinematics):
+    # On the first joint's axis: j1 turns it, no joint moves its origin.
+    axis_point = TaskFrame("axis_point", "link1")
+    problem = VirtualFixtureProblem(arm, [StayOnPoint("stuck", axis_point, [0, 0, 0.1])])
     result = problem.Solve(Q0, np.zeros(6), H)
     _assert_holds(result, Status.NEAR_SINGULAR, ("stuck",))
     assert "lost rank" in result.report.message
 
 
-def test_singular_check_can_be_disabled(arm):
+def test_a_task_frame_fixed_to_the_world_is_refused(arm, tip):
+    """It had built, then held every tick as near-singular."""
     base = TaskFrame("base_point", "link0")
+    message = r"^task frame 'base_point' \(on 'link0'\) is not moved by any joint of the plant"
+    with pytest.raises(FixtureError, match=message):
+        VirtualFixtureProblem(arm, [StayOnPoint("stuck", base, [0, 0, 0])])
+    with pytest.raises(FixtureError, match=message):
+        VirtualFixtureProblem(arm, [FollowInput("hand", tip)], command_frame=base)
+
+
+def test_singular_check_can_be_disabled(arm):
+    axis_point = TaskFrame("axis_point", "link1")
     problem = VirtualFixtureProblem(
-        arm, [StayOnPoint("stuck", base, [0, 0, 0])], safety=SafetyLimits(min_singular_value=0)
+        arm,
+        [StayOnPoint("stuck", axis_point, [0, 0, 0.1])],
+        safety=SafetyLimits(min_singular_value=0),
     )
     assert problem.Solve(Q0, np.zeros(6), H).report.status == Status.OK
 
@@ -190,18 +203,31 @@ def test_phase_out_of_range_holds(arm, tip, tip_kinematics):
     [
         (Q0[:-1], np.zeros(6), H, r"q must have shape \(7,\); got \(6,\)"),
         (Q0[:, None], np.zeros(6), H, r"q must have shape \(7,\); got \(7, 1\)"),
-        ("abc", np.zeros(6), H, r"q must be 7 numbers \(rad or m\); got 'abc'"),
+        ("abc", np.zeros(6), H, r"q must be 7 real numbers \(rad or m\); got 'abc'"),
+        # A complex q or V had been cast, its imaginary part dropped with only a warning.
+        (
+            Q0 + 1j,
+            np.zeros(6),
+            H,
+            r"q must be 7 real numbers \(rad or m\); got array\(\[ 0.3 \+1.j",
+        ),
+        (
+            Q0,
+            np.zeros(6) + 0j,
+            H,
+            r"V_user must be 6 real numbers, \[ω; v\]; got array\(\[0.\+0.j",
+        ),
         (
             [0.1, [1, 2]] + [0.0] * 5,
             np.zeros(6),
             H,
-            r"q must be 7 numbers \(rad or m\); got \[0.1",
+            r"q must be 7 real numbers \(rad or m\); got \[0.1",
         ),
         (Q0, np.zeros(5), H, r"V_user must be \[ω; v\], shape \(6,\); got \(5,\)"),
         (Q0, None, H, r"V_user must be \[ω; v\], shape \(6,\); got \(\)"),
         # Checked before the reading: a caller's error is not hidden by a NaN q's hold.
         (Q0 * math.nan, np.zeros(3), H, r"V_user must be \[ω; v\], shape \(6,\); got \(3,\)"),
-        (Q0, "abc", H, "V_user must be 6 numbers, \\[ω; v\\]; got 'abc'"),
+        (Q0, "abc", H, "V_user must be 6 real numbers, \\[ω; v\\]; got 'abc'"),
         (Q0, np.zeros(6), 0.0, "the period must be finite and > 0 s; got 0.0"),
         (Q0, np.zeros(6), math.nan, "the period must be finite and > 0 s; got nan"),
         (Q0, np.zeros(6), None, "the period must be finite and > 0 s; got None"),
@@ -289,6 +315,18 @@ def test_a_phase_of_the_wrong_type_is_an_error_and_one_out_of_range_a_hold(
         problem.Solve(Q0, np.zeros(6), H, phase="0")
     held = problem.Solve(Q0, np.zeros(6), H, phase=5).report
     assert held.status == Status.INPUT_INVALID and held.message == "phase 5 is not in 0..0"
+    with pytest.raises(FixtureError, match="phase must be an int; got 'a'"):
+        problem.Errors(Q0, phase="a")  # had raised a raw TypeError from the range test
+    assert np.isnan(problem.Errors(Q0, phase=5)[0]).all()
+
+
+def test_frame_kinematics_of_no_task_frame_names_the_task_frames(arm, tip):
+    """A plant frame's name (the tip's parent) had raised a bare KeyError: 'tool'."""
+    problem = VirtualFixtureProblem(arm, [FollowInput("hand", tip)])
+    with pytest.raises(
+        FixtureError, match=r"^no task frame named 'tool' in the problem; valid choices: 'tip'$"
+    ):
+        problem.FrameKinematics(Q0, "tool")
 
 
 @pytest.mark.parametrize(

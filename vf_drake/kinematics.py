@@ -20,7 +20,7 @@ from pydrake.multibody.tree import (
     ModelInstanceIndex,
 )
 
-from vf_drake.checks import finite_vector
+from vf_drake.checks import finite_vector, real_array
 from vf_drake.errors import FixtureError, ModelError, format_choices
 from vf_drake.geometry import unit
 
@@ -121,6 +121,11 @@ class TaskFrameEvaluator:
     def name(self) -> str:
         return self.task_frame.name
 
+    @property
+    def body(self):
+        """The plant body the frame is fixed to."""
+        return self._body
+
     def Calc(self, plant_context) -> FrameKinematics:
         """Returns the frame's kinematics at the positions set in ``plant_context``."""
         pose = self.CalcPose(plant_context)
@@ -158,12 +163,13 @@ def checked_positions(q, n: int) -> np.ndarray:
     """q as a float array of shape (n,), for ``SetPositions``.
 
     Raises:
-        FixtureError: q has another shape; Drake's ``SetPositions`` would abort the process.
+        FixtureError: q has another shape (Drake's ``SetPositions`` would abort the process),
+            or is not real numbers (a complex q is refused, not cast).
     """
     try:
-        q = np.asarray(q, dtype=float)
+        q = real_array(q)
     except (TypeError, ValueError):
-        raise FixtureError(f"q must be {n} numbers (rad or m); got {q!r:.80}") from None
+        raise FixtureError(f"q must be {n} real numbers (rad or m); got {q!r:.80}") from None
     if q.shape != (n,):
         raise FixtureError(f"q must have shape ({n},); got {q.shape}")
     return q
@@ -174,6 +180,11 @@ def _find_frame(plant, name: str, model_instance: str | None):
     model instance), with a clear error if it is absent or several models have one."""
     if model_instance is None and "::" in name:
         model_instance, _, name = name.rpartition("::")
+    owners = [
+        ModelInstanceIndex(i)
+        for i in range(plant.num_model_instances())
+        if plant.HasFrameNamed(name, ModelInstanceIndex(i))
+    ]
     if model_instance is not None:
         if not plant.HasModelInstanceNamed(model_instance):
             instances = [
@@ -186,12 +197,13 @@ def _find_frame(plant, name: str, model_instance: str | None):
         instance = plant.GetModelInstanceByName(model_instance)
         if plant.HasFrameNamed(name, instance):
             return plant.GetFrameByName(name, instance)
+        if owners:
+            models = [plant.GetModelInstanceName(i) for i in owners]
+            raise ModelError(
+                f"no body or frame named '{name}' in model '{model_instance}'; it is in "
+                f"{format_choices(models)}"
+            )
     else:
-        owners = [
-            ModelInstanceIndex(i)
-            for i in range(plant.num_model_instances())
-            if plant.HasFrameNamed(name, ModelInstanceIndex(i))
-        ]
         if len(owners) == 1:
             return plant.GetFrameByName(name, owners[0])
         if owners:
@@ -229,10 +241,15 @@ STEPPABLE_JOINT_TYPES = ("revolute", "prismatic", "planar", "universal", "screw"
 
 
 def check_one_dof_joints(plant) -> None:
-    """Raises ``ModelError`` unless the plant is finalized and q̇ = v for it (every joint of a
-    type in :data:`STEPPABLE_JOINT_TYPES`), naming the first joint that is not."""
+    """Raises ``ModelError`` unless the plant is finalized, has a joint to control and q̇ = v
+    for it (every joint of a type in :data:`STEPPABLE_JOINT_TYPES`), naming the first joint
+    that is not."""
     if not plant.is_finalized():
         raise ModelError("the controlled plant must be finalized first (plant.Finalize())")
+    if plant.num_positions() == 0:
+        raise ModelError(
+            "the controlled plant has no joints to control (every body is welded to the world)"
+        )
     for i in plant.GetJointIndices():
         joint = plant.get_joint(i)
         if joint.type_name() not in STEPPABLE_JOINT_TYPES:
@@ -253,12 +270,45 @@ def check_one_dof_joints(plant) -> None:
         )
 
 
-def joint_names(plant) -> list[str]:
-    """Returns the name of the joint that owns each position of the plant, shape (nq,)."""
+def joint_names(plant, *, scoped: bool = False) -> list[str]:
+    """Returns the name of the joint that owns each position of the plant, shape (nq,).
+
+    A joint whose name another model instance's joint also has (two copies of one arm) is
+    named ``model::joint``; a unique one by its name alone, or also so with ``scoped=True``.
+    A joint of several positions gets ``_0``, ``_1``, … after its name.
+    """
+    joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
+    counts = {}
+    for joint in joints:
+        counts[joint.name()] = counts.get(joint.name(), 0) + 1
     names = [f"q{i}" for i in range(plant.num_positions())]
-    for i in range(plant.num_joints()):
-        joint = plant.get_joint(JointIndex(i))
+    for joint in joints:
+        name = joint.name()
+        if scoped or counts[name] > 1:
+            name = f"{plant.GetModelInstanceName(joint.model_instance())}::{name}"
         for k in range(joint.num_positions()):
             suffix = f"_{k}" if joint.num_positions() > 1 else ""
-            names[joint.position_start() + k] = joint.name() + suffix
+            names[joint.position_start() + k] = name + suffix
     return names
+
+
+def joint_position_index(plant, name: str) -> int:
+    """The index in q of the joint position called ``name``: a name of :func:`joint_names`, or
+    ``model::joint`` for any joint.
+
+    Raises:
+        FixtureError: No joint has that name (the valid names are listed), or joints of
+            several models do (their scoped names are listed).
+    """
+    names = joint_names(plant)
+    if name in names:
+        return names.index(name)
+    scoped = joint_names(plant, scoped=True)
+    if name in scoped:
+        return scoped.index(name)
+    several = [s for s, plain in zip(scoped, names) if s == plain and s.endswith(f"::{name}")]
+    if several:
+        raise FixtureError(
+            f"joint '{name}' is in several models; name one: {format_choices(several)}"
+        )
+    raise FixtureError(f"no joint '{name}'; valid choices: {format_choices(names)}")

@@ -16,8 +16,8 @@ from numbers import Real
 
 import numpy as np
 
-from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
-from vf_drake.errors import FixtureError
+from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive, real_array
+from vf_drake.errors import FixtureError, format_choices
 from vf_drake.fixtures.base import Fixture
 from vf_drake.fixtures.joint_limits import JointLimits
 from vf_drake.geometry import cross3
@@ -121,11 +121,19 @@ class VirtualFixtureProblem:
             are controlled, and q̇ = v for each (revolute, prismatic, planar, universal or screw
             joints; a ball, RPY or free joint is refused, naming it). It is only read; the
             problem owns its context.
-        fixtures: The fixtures of a single-phase task. Give either this or ``phases``.
+        fixtures: The fixtures of a single-phase task. Give either this or ``phases``. Their
+            task frames, and the command frame, must be on bodies a joint moves (one fixed to
+            the world is refused: its every tick would hold as near-singular).
         phases: The phases of a multi-step task.
         joint_limits: Defaults to the plant's position and velocity limits.
-        command_frame: The task frame whose spatial velocity the user's input commands;
-            defaults to the first fixture's frame.
+        command_frame: The task frame whose spatial velocity the user's input commands (a
+            :class:`~vf_drake.kinematics.TaskFrame`); defaults to the first fixture's frame.
+            Task frames on its body, or on a body welded to it, are given the same rigid
+            motion (v_F = v_C + ω × p_CF). A frame on any other body (a second robot's tool,
+            or a link a joint moves relative to the command frame) is not commanded by the
+            input: its desired twist is zero, so its fixtures still bound and correct it, and
+            their free directions (a FollowInput on it, a plane's tangent directions, a roll)
+            hold it still.
         solver, solver_options, safety, unconstrained_first: See
             :class:`~vf_drake.program.FixtureProgram`.
         diagram: A built Diagram holding ``plant`` and the SceneGraph it is registered with
@@ -166,6 +174,10 @@ class VirtualFixtureProblem:
             )
         self.fixtures = _unique_fixtures(self.phases)
         self._fixture_index = {f.name: i for i, f in enumerate(self.fixtures)}
+        if command_frame is not None and not isinstance(command_frame, TaskFrame):
+            raise FixtureError(
+                f"command_frame must be a TaskFrame; got a {type(command_frame).__name__}"
+            )
         self.command_frame = command_frame or self.phases[0].fixtures[0].frame
         frames = [self.command_frame]
         for p in self.phases:
@@ -177,6 +189,18 @@ class VirtualFixtureProblem:
                 raise FixtureError(f"two different task frames are both named '{frame.name}'")
             if known is None:
                 self._evaluators[frame.name] = TaskFrameEvaluator(plant, frame)
+        # A frame no joint moves has a zero Jacobian: every tick would hold, near-singular. A
+        # fixture that queries geometry builds its rows from that, not from its frame.
+        moved = [self.command_frame] + [
+            f.frame for p in self.phases for f in p.fixtures if not f.uses_geometry
+        ]
+        for frame in moved:
+            if plant.IsAnchored(self._evaluators[frame.name].body):
+                raise FixtureError(
+                    f"task frame '{frame.name}' (on '{frame.parent_frame}') is not moved by any "
+                    "joint of the plant: it is fixed to the world; a task frame must be on the "
+                    "robot's moving links or the tool"
+                )
         self.programs = [
             FixtureProgram(
                 p.fixtures,
@@ -216,7 +240,16 @@ class VirtualFixtureProblem:
         self._phase_evaluators = [
             [(name, self._evaluators[name]) for name in names] for names in self._phase_frames
         ]
-        self._phase_fixtures = [[(f, f.frame.name) for f in p.fixtures] for p in self.phases]
+        # Which task frames move rigidly with the command frame: only those follow the input.
+        rigid = plant.GetBodiesWeldedTo(self._evaluators[self.command_frame.name].body)
+        rigid = {b.index() for b in rigid}
+        self._phase_fixtures = [
+            [
+                (f, f.frame.name, self._evaluators[f.frame.name].body.index() in rigid)
+                for f in p.fixtures
+            ]
+            for p in self.phases
+        ]
         # A goal whose measure is one of its phase's fixtures reads the error from that
         # fixture's rows instead of computing them again (suturing's align substeps).
         self._phase_goals = [
@@ -261,8 +294,7 @@ class VirtualFixtureProblem:
                 caller's error, not the robot's. Non-finite values are not: they hold, as
                 ``NON_FINITE``.
         """
-        if not isinstance(phase, (int, np.integer)) or isinstance(phase, bool):
-            raise FixtureError(f"phase must be an int; got {phase!r}")
+        _check_phase_type(phase)
         # Flags are bools: a truthy 0.3 or "False" had relaxed the tolerances or moved the robot.
         if not isinstance(relax, (bool, np.bool_)) or not isinstance(
             input_valid, (bool, np.bool_)
@@ -271,9 +303,9 @@ class VirtualFixtureProblem:
             value = relax if which == "relax" else input_valid
             raise FixtureError(f"{which} must be True or False; got {value!r}")
         try:
-            V_user = np.asarray(V_user, dtype=float)
+            V_user = real_array(V_user)
         except (TypeError, ValueError):
-            raise FixtureError(f"V_user must be 6 numbers, [ω; v]; got {V_user!r}") from None
+            raise FixtureError(f"V_user must be 6 real numbers, [ω; v]; got {V_user!r}") from None
         if V_user.shape != (6,):
             raise FixtureError(f"V_user must be [ω; v], shape (6,); got {V_user.shape}")
         if not 0 <= phase < len(self.phases):
@@ -325,7 +357,11 @@ class VirtualFixtureProblem:
             ``(fixture_errors, goal_errors)``, shapes (F,) and (G,) as in :class:`TickResult`;
             NaN where a fixture is not in ``phase``, and everywhere if q is not finite or the
             phase does not exist.
+
+        Raises:
+            FixtureError: q or the phase is malformed (a shape, a type).
         """
+        _check_phase_type(phase)
         q = checked_positions(q, self._n)
         if not (0 <= phase < len(self.phases) and math.isfinite(float(q.sum()))):
             return self._no_errors.copy(), np.full_like(self._no_goals, math.nan)
@@ -340,17 +376,18 @@ class VirtualFixtureProblem:
         return {name: ev.Calc(self._context) for name, ev in self._phase_evaluators[phase]}
 
     def _rows(self, phase, kinematics, V, turning: bool, period) -> list:
-        """Each fixture of ``phase``'s :class:`FixtureRows`, for the command frame's twist V."""
+        """Each fixture of ``phase``'s :class:`FixtureRows`, for the command frame's twist V
+        (zero for frames not rigidly attached to the command frame)."""
         command = self.command_frame.name
         p_WC = kinematics[command].p_WF
         shifted = {}
         rows = []
-        for fixture, frame in self._phase_fixtures[phase]:
+        for fixture, frame, rigid in self._phase_fixtures[phase]:
             kin = kinematics[frame]
             V_F = shifted.get(frame)
             if V_F is None:
-                V_F = V
-                if turning and frame != command:
+                V_F = V if rigid else self._zero6
+                if turning and rigid and frame != command:
                     # The same rigid motion seen at this frame: v_F = v_C + ω × p_CF.
                     V_F = V.copy()
                     V_F[3:] += cross3(V[:3], kin.p_WF - p_WC)
@@ -402,12 +439,34 @@ class VirtualFixtureProblem:
         return np.zeros(self.num_joints)
 
     def FrameKinematics(self, q: np.ndarray, frame_name: str) -> FrameKinematics:
-        """Returns the named task frame's kinematics at q (for metrics and visualization)."""
+        """Returns the named task frame's kinematics at q (for metrics and visualization).
+
+        Args:
+            q: Joint positions (rad or m), shape (n,).
+            frame_name: The name of one of the problem's task frames (a fixture's, a goal's
+                or the command frame), not of a plant frame.
+
+        Raises:
+            FixtureError: No task frame of the problem has that name (the names are listed),
+                or q is malformed.
+        """
+        evaluator = self._evaluators.get(frame_name)
+        if evaluator is None:
+            raise FixtureError(
+                f"no task frame named {frame_name!r} in the problem; valid choices: "
+                f"{format_choices(sorted(self._evaluators))}"
+            )
         self.plant.SetPositions(self._context, checked_positions(q, self._n))
-        return self._evaluators[frame_name].Calc(self._context)
+        return evaluator.Calc(self._context)
 
     def fixture_names(self) -> list[str]:
         return [f.name for f in self.fixtures]
+
+
+def _check_phase_type(phase) -> None:
+    """Raises FixtureError unless ``phase`` is an int (numpy's too, not a bool)."""
+    if not isinstance(phase, (int, np.integer)) or isinstance(phase, bool):
+        raise FixtureError(f"phase must be an int; got {phase!r}")
 
 
 def _index_of(fixture, fixtures) -> int | None:
