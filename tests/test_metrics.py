@@ -132,3 +132,35 @@ def test_within_the_solvers_slack_is_within_tolerance():
     beyond, recovering = _Excess(POINT, np.array([0.0, 1e-4 + 0.5 * SLACK, 0.0]), SLACK)
     assert beyond.size == 0 and recovering.size == 0
     assert _BeyondTolerance({"point": [(beyond, recovering, 3)]}, {"point": POINT}) == {}
+
+
+def test_joints_read_on_a_position_limit_are_counted_and_named():
+    # A path out of reach stalls with every tick OK: the summary says which joint stopped it.
+    from vf_drake.fixtures.joint_limits import JointLimits
+    from vf_drake.metrics import _AtJointLimits
+
+    q = np.array([[0.0, 0.0], [0.0, 0.5], [-1.0, 0.99999], [-0.999995, 1.0]])
+    log = SimpleNamespace(t=np.arange(4) * 1e-3, q=q, meta={"joints": ["x", "y"], "seed": 7})
+    log.robot_read = lambda: log
+    limits = JointLimits([-1.0, -1.0], [1.0, 1.0], [1.0, 1.0])
+    at = _AtJointLimits([log, log], limits)
+    assert at == {
+        "x (lower)": {"ticks": 4, "of": 8, "first_t": 0.002, "seed": 7},
+        "y (upper)": {"ticks": 4, "of": 8, "first_t": 0.002, "seed": 7},
+    }
+    metrics = {
+        "scenario": "s",
+        "trials": 2,
+        "ticks": 8,
+        "tick_time_us": {"median": 1.0, "p99": 2.0},
+        "status_counts": {},
+        "errors": {},
+        "values": {},
+        "at_joint_limits": at,
+    }
+    assert (
+        "at joint limits: x (lower) on 4 of 8 ticks (from 0.002 s, seed 7), y (upper) on 4 of 8 "
+        "ticks (from 0.002 s, seed 7)"
+    ) in FormatMetrics(metrics).splitlines()
+    metrics["at_joint_limits"] = {}
+    assert "at joint limits: none" in FormatMetrics(metrics).splitlines()

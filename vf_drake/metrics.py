@@ -9,6 +9,7 @@ Layout::
                                 "last": {"t", "seed", "fixtures", "message"}}},  # and last
      "beyond_tolerance": {FIXTURE: {"ticks", "of", "max", "unit",     # fixtures not held
                                     "recovering_ticks", "recovering_from"}},
+     "at_joint_limits": {"JOINT (lower|upper)": {"ticks", "of", "first_t", "seed"}},
      "errors": {NAME: {"mean", "std", "max", "unit"}},
      "values": {NAME: {"mean", "std", "max", "unit"}},
      "tremor_attenuation_db": {"mean", "std", "min", "unit", "band_hz", "frame",
@@ -37,6 +38,12 @@ excess, mm or deg; the summary prints them as "approaching"). The others are ``t
 ``of``, and ``max`` their largest excess: where the robot lagged its command, a step's
 linearisation missed (a long control period), or the fixture never got within (bounds in
 conflict, a hold, a start beyond the fixture's capture distance).
+
+``at_joint_limits`` lists the joints whose reading came within :data:`AT_LIMIT` of a position
+limit: ``ticks`` of ``of`` read ticks, first at ``first_t`` (s) in the trial of ``seed``. The
+step stops there with every tick OK, so a path out of reach stalls without a hold; this says
+which joint stopped it. Fixture errors of a fixture without one of its own (``has_error``
+false: an objective term, a speed cap) are left out.
 """
 
 import math
@@ -48,11 +55,13 @@ from vf_drake.tasks.base import Series
 from vf_drake.tremor import TremorAttenuation
 
 
-def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
+def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None, joint_limits=None) -> dict:
     """Returns the metrics dict of the trials ``logs`` of ``scenario`` (see the module doc).
 
     ``fixtures`` are the controller's (the task's and the scenario's ``keep_clear:`` ones); by
-    default the task's own.
+    default the task's own. ``joint_limits`` (the controller's
+    :class:`~vf_drake.fixtures.joint_limits.JointLimits`) gives ``at_joint_limits``: which
+    joints the robot's readings put on a position limit, on how many ticks, first when.
     """
     if fixtures is None:
         fixtures = [f for p in task.phases() for f in p.fixtures]
@@ -97,6 +106,7 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
         "status_counts": counts,
         "first_reports": _FirstReports(logs),
         "beyond_tolerance": _BeyondTolerance(excesses, fixtures),
+        "at_joint_limits": _AtJointLimits(logs, joint_limits) if joint_limits else {},
         # Ticks whose step is not the objective's own minimiser (a bound or the box binds, or
         # the solver ran), and ticks on which the Drake solver ran (vf_drake.program).
         "bound_active_share": _float(np.mean(bound_active)) if bound_active.size else None,
@@ -120,6 +130,38 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None) -> dict:
     read = [log.robot_read() for log in logs]
     result.update(TremorAttenuation(read, task.command_frame(), kinematics))
     return result
+
+
+#: How near its position limit (rad or m) a joint reads to count as on it: a kinematic robot
+#: stops on the limit exactly, a servo within microns of it.
+AT_LIMIT = 1e-5
+
+
+def _AtJointLimits(logs, limits) -> dict:
+    """``{"joint (lower|upper)": {"ticks", "of", "first_t", "seed"}}``: the joints whose reading
+    was within :data:`AT_LIMIT` of a position limit, over the trials' read ticks. A path out of
+    reach stalls there with every tick OK: this says why."""
+    out = {}
+    total = 0
+    for log in logs:
+        read = log.robot_read()
+        total += len(read.t)
+        names = log.meta.get("joints") or [f"q{j}" for j in range(read.q.shape[1])]
+        for side, on in (
+            ("lower", read.q <= limits.lower + AT_LIMIT),
+            ("upper", read.q >= limits.upper - AT_LIMIT),
+        ):
+            for j in np.flatnonzero(on.any(axis=0)).tolist():
+                entry = out.setdefault(
+                    f"{names[j]} ({side})",
+                    {"ticks": 0, "first_t": float(read.t[np.argmax(on[:, j])]), "seed": None},
+                )
+                if entry["seed"] is None:
+                    entry["seed"] = log.meta.get("seed")
+                entry["ticks"] += int(on[:, j].sum())
+    for entry in out.values():
+        entry["of"] = total
+    return out
 
 
 def _FirstReports(logs) -> dict:
@@ -242,6 +284,14 @@ def FormatMetrics(metrics: dict) -> str:
     ]
     if recovered:
         lines.append("taken over outside tolerance, approaching it: " + ", ".join(recovered))
+    limits = metrics.get("at_joint_limits")  # absent from older metrics
+    if limits is not None:
+        at = [
+            f"{name} on {e['ticks']} of {e['of']} ticks (from {e['first_t']:.4g} s, seed "
+            f"{e['seed']})"
+            for name, e in limits.items()
+        ]
+        lines.append("at joint limits: " + (", ".join(at) or "none"))
     width = max((len(n) for g in ("errors", "values") for n in metrics[g]), default=10)
     header = f"{'metric':<{width}}  {'mean':>10}  {'std':>10}  {'max':>10}  unit"
     for group in ("errors", "values"):

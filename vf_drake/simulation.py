@@ -168,7 +168,9 @@ def RunScenario(
             SaveLogs(log_path, logs)
     kinematics = Kinematics(simulations[0].model.plant)
     problem = simulations[0].controller.problem  # its fixtures: the task's and keep_clear's
-    metrics = ComputeMetrics(scenario, logs, simulations[0].task, kinematics, problem.fixtures)
+    metrics = ComputeMetrics(
+        scenario, logs, simulations[0].task, kinematics, problem.fixtures, problem.joint_limits
+    )
     return RunResult(logs, metrics, simulations, wall)
 
 
