@@ -15,6 +15,18 @@ POINT = StayOnPoint("point", TaskFrame("tip", "tool_tip"), [0.0, 0.0, 0.0], tole
 NAN = math.nan
 
 
+def _summary(**fields) -> dict:
+    """A metrics dict with nothing to report but ``fields``, for FormatMetrics."""
+    base = {
+        "scenario": "s",
+        "tick_time_us": {"median": 1.0, "p99": 2.0},
+        "status_counts": {},
+        "errors": {},
+        "values": {},
+    }
+    return {**base, **fields}
+
+
 def test_a_fixture_that_takes_over_outside_and_approaches_is_recovering_not_beyond():
     # Active from the second row, 0.5 mm off and closing in; then in; then pushed out, twice.
     errors = np.array([NAN, 6e-4, 4e-4, 2e-4, 1e-4, 0.0, 3e-4, 2e-4, 0.0, NAN, 5e-4, 7e-4])
@@ -54,16 +66,7 @@ def test_the_summary_names_what_left_and_what_recovered():
             "recovering_from": pytest.approx(0.5),
         }
     }
-    metrics = {
-        "scenario": "s",
-        "trials": 1,
-        "ticks": 4,
-        "tick_time_us": {"median": 1.0, "p99": 2.0},
-        "status_counts": {},
-        "beyond_tolerance": entry,
-        "errors": {},
-        "values": {},
-    }
+    metrics = _summary(trials=1, ticks=4, beyond_tolerance=entry)
     printed = FormatMetrics(metrics).splitlines()
     assert "beyond tolerance: point on 1 of 4 ticks (by up to 0.2 mm)" in printed
     approaching = "taken over outside tolerance, approaching it: point from 0.5 mm over 2 ticks"
@@ -109,16 +112,7 @@ def test_the_summary_says_why_it_held_first_and_last():
             "last": {"t": 0.01, "seed": 5, "fixtures": ["near"], "message": "later"},
         }
     }
-    metrics = {
-        "scenario": "s",
-        "trials": 4,
-        "ticks": 4,
-        "tick_time_us": {"median": 1.0, "p99": 2.0},
-        "status_counts": {"infeasible": 9},
-        "first_reports": first,
-        "errors": {},
-        "values": {},
-    }
+    metrics = _summary(trials=4, ticks=4, status_counts={"infeasible": 9}, first_reports=first)
     printed = FormatMetrics(metrics).splitlines()
     assert printed[2] == "holds: infeasible 9"
     assert printed[3] == "  first infeasible at 0.25 s (seed 4): no step"
@@ -148,16 +142,7 @@ def test_joints_read_on_a_position_limit_are_counted_and_named():
         "x (lower)": {"ticks": 4, "of": 8, "first_t": 0.002, "seed": 7},
         "y (upper)": {"ticks": 4, "of": 8, "first_t": 0.002, "seed": 7},
     }
-    metrics = {
-        "scenario": "s",
-        "trials": 2,
-        "ticks": 8,
-        "tick_time_us": {"median": 1.0, "p99": 2.0},
-        "status_counts": {},
-        "errors": {},
-        "values": {},
-        "at_joint_limits": at,
-    }
+    metrics = _summary(trials=2, ticks=8, at_joint_limits=at)
     assert (
         "at joint limits: x (lower) on 4 of 8 ticks (from 0.002 s, seed 7), y (upper) on 4 of 8 "
         "ticks (from 0.002 s, seed 7)"
