@@ -201,3 +201,15 @@ def test_tracking_keeps_to_a_hairpins_leg_where_the_legs_are_closer_than_the_tab
     tracked = curve.tracked_parameters(curve.points(u))
     assert np.abs(np.diff(tracked)).max() < 1e-4  # m: no jump between the legs
     np.testing.assert_allclose(tracked, u, atol=1e-6)
+
+
+def test_departure_from_the_polyline_is_the_corners_overshoot():
+    from vf_drake.curves import departure_from_polyline
+
+    vertices = np.c_[VERTICES, np.zeros(len(VERTICES))]
+    samples, _ = polyline_samples(VERTICES, 0.002)
+    distance, p_W = departure_from_polyline(PathCurve(samples), vertices)
+    assert 1e-4 < distance < 3e-4  # m: the default path's corners
+    assert np.min(np.linalg.norm(vertices - p_W, axis=1)) < 2e-3  # near a corner
+    straight = PathCurve(np.c_[np.linspace(0, 0.01, 8), np.zeros(8), np.zeros(8)])
+    assert departure_from_polyline(straight, [[0, 0, 0], [0.01, 0, 0]])[0] < 1e-12

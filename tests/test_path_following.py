@@ -1,5 +1,6 @@
 """The path-following task (§22.4.1): build, fixtures, intent, metrics, short runs, figures."""
 
+import logging
 import math
 
 import numpy as np
@@ -451,3 +452,15 @@ def test_at_150_ms_the_tip_brakes_into_the_end_of_the_path():
     assert past.max() < 1e-5  # m: never past the end by more than the end speed's step
     assert geometry["arc"].max() > task.curve.length - task.config.end_threshold
     assert result.metrics["errors"]["tip_path_error"]["max"] < 0.1  # mm
+
+
+def test_a_path_far_from_its_typed_segments_is_warned_of(caplog):
+    # The samples at the vertices alone, through a cubic: C₁ bulges 6.3 mm off the drawn shape,
+    # which the tip follows within microns, every error reading small.
+    with caplog.at_level(logging.WARNING, logger="vf_drake"):
+        build_task(_scenario())
+        assert not caplog.records  # the default path: its corners 0.18 mm out
+        build_task(_scenario(settings=["task.sample_spacing=0.1", "task.degree=3"]))
+    (record,) = caplog.records
+    assert "departs from the typed segments by up to 6.28 mm" in record.getMessage()
+    assert "task.sample_spacing (now 0.1 m)" in record.getMessage()

@@ -392,6 +392,31 @@ def _downhill(d2: np.ndarray, k: int) -> int:
     return k
 
 
+def departure_from_polyline(curve: PathCurve, vertices_W, spacing: float = 2e-5):
+    """How far the curve departs from the polyline through ``vertices_W``: a b-spline through
+    samples on straight segments overshoots at their corners, the more so with sparse samples.
+
+    Args:
+        curve: The :class:`PathCurve`.
+        vertices_W: The polyline's vertices in world (m), shape (k, 3), k ≥ 2.
+        spacing: The arc length (m) between the curve points measured (at most 200 000).
+
+    Returns:
+        (distance, p_W): the largest distance (m) of a curve point from the polyline, and that
+        curve point (m), shape (3,).
+    """
+    count = min(max(math.ceil(curve.length / spacing), 2), 200_000)
+    P = curve.points(curve.parameter_at(np.linspace(0.0, curve.length, count + 1)))
+    V = np.asarray(vertices_W, dtype=float).reshape(-1, 3)
+    nearest = np.full(len(P), np.inf)
+    for a, b in itertools.pairwise(V):  # a few segments, each against every point at once
+        ab = b - a
+        t = np.clip((P - a) @ ab / float(ab @ ab), 0.0, 1.0)
+        nearest = np.minimum(nearest, np.linalg.norm(P - a - t[:, None] * ab, axis=1))
+    k = int(np.argmax(nearest))
+    return float(nearest[k]), P[k]
+
+
 class CurveLine:
     """The tangent line at the closest curve point, for ``MoveAlongLine`` (the paper's C₁).
 

@@ -23,13 +23,21 @@ largest at the sharp turns, and smaller turn errors with shorter loops (Fig. 22.
 against 40 ms).
 """
 
+import logging
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from vf_drake.checks import positive, task_frame, vector
-from vf_drake.curves import CurveLine, PathCurve, ShiftedCurveLine, polyline_samples, turn_angles
+from vf_drake.curves import (
+    CurveLine,
+    PathCurve,
+    ShiftedCurveLine,
+    departure_from_polyline,
+    polyline_samples,
+    turn_angles,
+)
 from vf_drake.errors import FixtureError, ModelError, ScenarioError
 from vf_drake.fixtures import MaintainDirection, MoveAlongLine, SlowAtTurns, StayOnPoint
 from vf_drake.fixtures.base import DEFAULT_CAPTURE
@@ -43,6 +51,12 @@ from vf_drake.tasks.path_push import (
     PushVelocity,
     RemainingPath,
 )
+
+_log = logging.getLogger("vf_drake")
+
+#: How far (m) C₁ may depart from the typed segments before a run is warned of it: the default
+#: path's corners take it 0.18 mm out; 0.1 m samples of degree 3 had taken it 2.8 mm out.
+DEPARTURE_WARNING = 5e-4
 
 
 def _default_vertices() -> list[list[float]]:
@@ -170,6 +184,7 @@ class PathFollowing(Task):
         except FixtureError as e:
             raise ScenarioError(f"field 'task.vertices': {e}") from None
         self.vertices_W = self.curve.samples_W[self.vertex_indices]
+        self._WarnIfFarFromVertices()
         #: Arc length (m) and turn angle (rad) of each interior vertex.
         self.turn_arcs = self.curve.arc_length(
             self.curve.sample_parameters[self.vertex_indices[1:-1]]
@@ -214,6 +229,22 @@ class PathFollowing(Task):
         self._shaft_at_end = StayOnPoint(
             "shaft_at_end", self.shaft, self.end_W + self.shaft_line.offset_W, **options
         )
+
+    def _WarnIfFarFromVertices(self) -> None:
+        """Logs a warning when C₁ departs from the typed segments by more than
+        :data:`DEPARTURE_WARNING`: the tip follows C₁ within microns, so its errors read small
+        while it traces a shape other than the one drawn."""
+        distance, p_W = departure_from_polyline(self.curve, self.vertices_W)
+        if distance > DEPARTURE_WARNING:
+            where = np.round(self.plane_coordinates(p_W)[0] * 1e3, 2).tolist()
+            _log.warning(
+                "field 'task.vertices': C1, the b-spline through the samples, departs from the "
+                "typed segments by up to %.3g mm (at %s mm in the plane frame); a smaller "
+                "task.sample_spacing (now %g m) or a lower task.degree keeps it closer",
+                distance * 1e3,
+                where,
+                self.config.sample_spacing,
+            )
 
     def _check_start(self, context) -> None:
         tip = context.kinematics(self.tip).p_WF
