@@ -213,3 +213,35 @@ def test_departure_from_the_polyline_is_the_corners_overshoot():
     assert np.min(np.linalg.norm(vertices - p_W, axis=1)) < 2e-3  # near a corner
     straight = PathCurve(np.c_[np.linspace(0, 0.01, 8), np.zeros(8), np.zeros(8)])
     assert departure_from_polyline(straight, [[0, 0, 0], [0.01, 0, 0]])[0] < 1e-12
+
+
+@pytest.mark.parametrize("step", [1e-3, 2.5e-3])
+def test_tracking_keeps_to_the_stretch_followed_across_a_long_step(step):
+    # The figure 8 again, in steps of up to 2.5 mm (a 150 ms period at 17 mm/s): past the local
+    # window the search had taken the globally nearest point, on the third leg.
+    samples, _ = polyline_samples([[0, 0], [0.01, 0.01], [0.01, 0], [0, 0.01]], 0.002)
+    curve = PathCurve(samples)
+    u = np.sort(np.r_[np.arange(0.0, 0.012, step), 0.00707 + 5e-6])  # by the crossing
+    positions = curve.points(u) + 2e-5 * np.array([1.0, -1.0, 0.0]) / math.sqrt(2.0)
+    np.testing.assert_allclose(curve.tracked_parameters(positions), u, atol=1e-5)
+
+
+def test_a_reset_line_starts_from_the_curves_start():
+    # A closed loop: its end is at its start. A line tracked to the end by a last run, and not
+    # reset, would find the tip there at the end: the path done at once. The problem resets
+    # its fixtures' lines (the controller does, at initialization).
+    from vf_drake import MoveAlongLine, TaskFrame, VirtualFixtureProblem
+
+    from mixed_arm import make_mixed_arm
+
+    samples, _ = polyline_samples([[0, 0], [0.01, 0], [0.01, 0.01], [0, 0.01], [0, 0]], 0.002)
+    curve = PathCurve(samples)
+    line = CurveLine(curve)
+    problem = VirtualFixtureProblem(
+        make_mixed_arm(), [MoveAlongLine("on_loop", TaskFrame("tip", "tool"), line)]
+    )
+    for u in np.linspace(0.0, curve.end, 400):  # a run along the loop to its end
+        line.closest(curve.point(u))
+    assert line.last.parameter == pytest.approx(curve.end)
+    problem.Reset()
+    assert line.closest(curve.point(curve.end)).parameter < 1e-6

@@ -10,6 +10,7 @@ from vf_drake import (
     FixtureProgram,
     FollowInput,
     JointLimits,
+    MaintainDirection,
     MoveAlongLine,
     SafetyLimits,
     SolverError,
@@ -341,7 +342,7 @@ def test_a_bound_that_cannot_close_in_need_only_not_grow(tip):
     row = _OneRow("row", tip, tolerance=0.0)
     rows = FixtureRows(
         np.eye(2), np.array([1e-3, 2e-3]), np.array([[1.0, 0.0]]), np.array([1e-4]), 0.0
-    )  # the objective pushes row 0 further out
+    )  # the objective pushes row 0 further out, as another fixture's might
     report = FixtureProgram([row], limits).Solve([rows], np.array([-1.0, 0.0]), H)
     assert report.status == Status.OK, report.message
     assert report.dq[0] == pytest.approx(0.0, abs=1e-9)  # no further out, and no way in
@@ -350,3 +351,62 @@ def test_a_bound_that_cannot_close_in_need_only_not_grow(tip):
     report = FixtureProgram([row], limits).Solve([rows], np.array([0.0, 0.0]), H)
     assert report.status == Status.OK, report.message
     assert report.dq[0] == pytest.approx(-RECOVERY_SHARE * row.correction_speed * H, abs=1e-9)
+
+
+@pytest.mark.parametrize("hand_weight", [4.0, 100.0])
+def test_closing_in_that_the_objective_rates_worse_than_standing_still_falls_back(
+    arm, tip, hand_weight
+):
+    """The review's case: a pivot 0.4 mm outside its tolerance beside a heavier FollowInput
+    with no input. Closing in forces motion the hand's term resists, so the step's residual is
+    worse than standing still's: the tick had held (RESIDUAL_TOO_LARGE), every tick alike. It
+    falls back to "need only not grow", and the robot moves as without closing in."""
+    p_W0 = VirtualFixtureProblem(arm, [FollowInput("f", tip)]).FrameKinematics(Q0, "tip").p_WF
+    target = p_W0 + [5e-4, 0.0, 0.0]
+    pivot = StayOnPoint("pivot", tip, target, tolerance=1e-4)
+    problem = VirtualFixtureProblem(arm, [pivot, FollowInput("hand", tip, weight=hand_weight)])
+    q, called = Q0.copy(), 0
+    for _ in range(100):
+        report = problem.Solve(q, np.zeros(6), H).report
+        assert report.status == Status.OK, report.message
+        called += report.solver_called
+        q = q + report.dq
+    error = np.linalg.norm(problem.FrameKinematics(q, "tip").p_WF - target)
+    assert error < 5e-4  # came in, a little
+    # The fallback's second solve is skipped on the ticks after it (a backoff), so a blocked
+    # close-in does not cost two solves every tick.
+    assert called < 30
+
+
+def test_a_polyhedral_bound_beyond_its_capture_does_not_close_in(arm, tip):
+    """Beyond its capture distance (2 mm) by its error's size, a polyhedral pivot's facets read
+    it 11 % less where the error lies between facet normals, inside its capture: it had closed
+    in and, beside a MaintainDirection correcting a 3° tilt, dragged the tip 2.2 mm to the
+    misplaced point with no input. The capture test takes the size, as the objective's does."""
+    from vf_drake.polyhedra import facets_for
+
+    k0 = VirtualFixtureProblem(arm, [FollowInput("f", tip)]).FrameKinematics(Q0, "tip")
+    facets = facets_for(3, (5, 8))
+    rng = np.random.default_rng(0)
+    U = rng.normal(size=(20000, 3))
+    U /= np.linalg.norm(U, axis=1)[:, None]
+    u = U[np.argmin((U @ facets.T).max(axis=1))]  # between facet normals
+    pivot = StayOnPoint(
+        "pivot",
+        tip,
+        k0.p_WF - 2.2e-3 * u,
+        tolerance=1e-4,
+        representation="polyhedral",
+        facets=(5, 8),
+    )
+    side = np.cross(k0.axis_W, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    tilted = math.cos(math.radians(3)) * k0.axis_W + math.sin(math.radians(3)) * side
+    upright = MaintainDirection("upright", tip, tilted, tolerance=math.radians(0.1))
+    problem = VirtualFixtureProblem(arm, [pivot, upright])
+    q = Q0.copy()
+    for _ in range(300):
+        report = problem.Solve(q, np.zeros(6), H).report
+        assert report.status == Status.OK, report.message
+        q = q + report.dq
+    assert np.linalg.norm(problem.FrameKinematics(q, "tip").p_WF - k0.p_WF) < 1e-5

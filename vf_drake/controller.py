@@ -260,6 +260,7 @@ class VirtualFixtureController(LeafSystem):
         )
         # The errors at the start, measured without a step, so that the first logged sample
         # (published before the first tick) is the robot's and not a placeholder.
+        self.problem.Reset()
         errors, goals = self.problem.Errors(q, phase=self._phase(context))
         state.get_mutable_discrete_state(self._errors_state).set_value(errors)
         if goals.size:

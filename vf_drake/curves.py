@@ -253,8 +253,9 @@ class PathCurve:
         With ``guess`` (a :attr:`ClosestPoint.index` from the last call) the search looks
         ±2 mm along the curve around it, keeping to the stretch it follows (the table's
         distance downhill from ``guess``) unless another is :data:`_CONTINUITY_MARGIN` nearer,
-        and falls back to the whole curve on a jump: when the best point lies on the window's
-        edge, or is more than 2 mm away. Without ``guess``, the whole curve.
+        and falls back to the whole curve on a jump (when the best point lies on the window's
+        edge, or is more than 2 mm away), still keeping to the stretch followed unless another
+        is that much nearer. Without ``guess``, the whole curve.
 
         Args:
             p_W: The position (m), shape (3,).
@@ -278,7 +279,12 @@ class PathCurve:
                 i = None
         if i is None:
             r = P - p_W
-            i = int(np.argmin(np.einsum("ij,ij->i", r, r)))
+            d2 = np.einsum("ij,ij->i", r, r)
+            i = int(np.argmin(d2))
+            if guess is not None:  # a long step: still the stretch followed, if about as near
+                followed = _downhill(d2, int(guess))
+                if math.sqrt(float(d2[followed])) <= math.sqrt(float(d2[i])) + _CONTINUITY_MARGIN:
+                    i = followed
         u, c, d = self._refine(p_W, i)
         r = p_W - c
         return ClosestPoint(u, i, c, d / math.sqrt(float(d @ d)), math.sqrt(float(r @ r)))
@@ -421,7 +427,8 @@ class CurveLine:
     """The tangent line at the closest curve point, for ``MoveAlongLine`` (the paper's C₁).
 
     Each call searches locally from the previous answer (a frame follows the curve
-    continuously), falling back to the whole curve on a jump.
+    continuously), falling back to the whole curve on a jump; the first, from the curve's
+    start (a frame follows a path from its start: a loop's end, there too, is not where it is).
 
     Args:
         curve: The :class:`PathCurve`.
@@ -435,16 +442,13 @@ class CurveLine:
         self.reset()
 
     def reset(self) -> None:
-        """Forgets the tracked point: the next call searches the whole curve."""
+        """Forgets the tracked point: the next call searches from the curve's start."""
         c = self.curve
         self.last = ClosestPoint(c.start, 0, c.point(c.start), c.tangent(c.start), math.nan)
-        self._tracking = False
 
     def closest(self, p_WF: np.ndarray) -> ClosestPoint:
         """Updates and returns :attr:`last` for the position p_WF (m), shape (3,)."""
-        guess = self.last.index if self._tracking else None
-        self.last = self.curve.closest(p_WF, guess)
-        self._tracking = True
+        self.last = self.curve.closest(p_WF, self.last.index)
         return self.last
 
     def line_at(self, p_WF: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -462,6 +462,13 @@ class VirtualFixtureProblem:
     def fixture_names(self) -> list[str]:
         return [f.name for f in self.fixtures]
 
+    def Reset(self) -> None:
+        """Forgets what the fixtures track from tick to tick (:meth:`Fixture.Reset`), for a new
+        run from the start: a path's closest point, tracked to its end by the last run, would
+        otherwise start there."""
+        for fixture in self.fixtures:
+            fixture.Reset()
+
 
 def _check_phase_type(phase) -> None:
     """Raises FixtureError unless ``phase`` is an int (numpy's too, not a bool)."""

@@ -30,6 +30,7 @@ answer does not pay for it each time.
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -89,6 +90,11 @@ MIN_CONDITIONING = 1e-12
 
 #: The most ticks the unconstrained try is skipped after it missed (see the module docstring).
 MAX_UNCONSTRAINED_BACKOFF = 16
+
+#: The most ticks the program goes without closing in (:meth:`FixtureProgram._bound_radius`)
+#: after closing in left no step: a fixture blocked on its way back (a joint limit, another
+#: bound) would otherwise cost a second solve every tick.
+MAX_CLOSE_IN_BACKOFF = 64
 
 #: Active-set iterations after the unconstrained try misses (rows join or leave the set).
 MAX_ACTIVE_SET_ITERATIONS = 8
@@ -244,6 +250,8 @@ class FixtureProgram:
         self.unconstrained_first = bool(unconstrained_first)
         self._skip_unconstrained = 0  # ticks left before the next try
         self._unconstrained_backoff = 0  # the skip after the next miss
+        self._skip_close_in = 0  # likewise for closing in on a tolerance
+        self._close_in_backoff = 0
         self._slots = [_Slot(f, self.prog, self.dq, n) for f in self.fixtures]
         offset = 0
         for slot in self._slots:
@@ -366,16 +374,29 @@ class FixtureProgram:
         lo, hi = self.joint_limits.step_bounds(q, period)
         self._lo, self._hi = lo, hi
         self._closed_in = False
-        radii = self._radii(rows, tolerance_scale, period, close_in=True)
+        close_in = self._skip_close_in == 0
+        if not close_in:
+            self._skip_close_in -= 1
+        radii = self._radii(rows, tolerance_scale, period, close_in=close_in)
         terms = _TickTerms(rows, radii, tolerance_scale, unit, M, t, tt, C, d)
         report = self._Optimise(terms, Q, minus_b, lo, hi)
-        if self._closed_in and report.status == Status.INFEASIBLE:
-            # Closing in on a tolerance left no step: then the error need only not grow.
-            terms = terms._replace(
-                radii=self._radii(rows, tolerance_scale, period, close_in=False)
-            )
-            report = self._Optimise(terms, Q, minus_b, lo, hi)
-        return report
+        if not self._closed_in:
+            return report
+        if report.moves:
+            self._close_in_backoff = 0
+            return report
+        # Closing in left no step it would take (no step at all, or one the objective rates
+        # worse than standing still): then the error need only not grow, as without it.
+        first = report
+        terms = terms._replace(radii=self._radii(rows, tolerance_scale, period, close_in=False))
+        report = self._Optimise(terms, Q, minus_b, lo, hi)
+        self._skip_close_in = self._close_in_backoff
+        self._close_in_backoff = min(2 * self._close_in_backoff or 1, MAX_CLOSE_IN_BACKOFF)
+        return replace(  # the tick's cost is both attempts'
+            report,
+            solve_time_us=first.solve_time_us + report.solve_time_us,
+            solver_called=first.solver_called or report.solver_called,
+        )
 
     def _radii(self, rows, scale, period, *, close_in: bool) -> list:
         """Each slot's :meth:`_bound_radius` this tick."""
@@ -674,7 +695,9 @@ class FixtureProgram:
         else:
             current = float((slot.facets @ d).max())
         if approach and current > radius:
-            step = self._recovery_step(fixture, current - radius, period, close_in)
+            # The capture test takes the error's size, as the objective's does, not a facet's.
+            size = current if kind == "cone" else math.sqrt(float(d @ d))
+            step = self._recovery_step(fixture, size - radius, period, close_in)
             return max(radius, current - step), RATCHET_FRACTION * tol
         return radius, tol
 
