@@ -47,7 +47,7 @@ MAX_SETTING = 1e6
 MIN_PERIOD = 1e-5
 
 #: The longest control period (s): each step is linearised at its start, and a step of more
-#: than a second is not a fixture (a 0.5 s period let one step leave a pivot 40 mm out).
+#: than a second is not a fixture (a 0.5 s period let one step leave a pivot 33–43 mm out).
 MAX_PERIOD = 1.0
 
 
