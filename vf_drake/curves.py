@@ -236,6 +236,10 @@ class PathCurve:
         """Arc length from the start to u (m); scalar or array like u."""
         return np.interp(u, self._table_u, self._table_arc)
 
+    def remaining(self, u: float) -> float:
+        """Arc length from u to the curve's end (m), ≥ 0."""
+        return max(self.length - float(np.interp(u, self._table_u, self._table_arc)), 0.0)
+
     def parameter_at(self, arc_length):
         """The parameter u at an arc length (m) from the start; scalar or array."""
         return np.interp(arc_length, self._table_arc, self._table_u)
@@ -270,9 +274,7 @@ class PathCurve:
             r = P[lo:hi] - p_W
             d2 = np.einsum("ij,ij->i", r, r)
             k = int(np.argmin(d2))
-            followed = _downhill(d2, int(guess) - lo)
-            if math.sqrt(float(d2[followed])) <= math.sqrt(float(d2[k])) + _CONTINUITY_MARGIN:
-                k = followed
+            k = _followed(d2, int(guess) - lo, k)
             i = lo + k
             edge = (k == 0 and lo > 0) or (k == hi - lo - 1 and hi < count)
             if edge or d2[k] > _JUMP_DISTANCE**2:
@@ -282,9 +284,7 @@ class PathCurve:
             d2 = np.einsum("ij,ij->i", r, r)
             i = int(np.argmin(d2))
             if guess is not None:  # a long step: still the stretch followed, if about as near
-                followed = _downhill(d2, int(guess))
-                if math.sqrt(float(d2[followed])) <= math.sqrt(float(d2[i])) + _CONTINUITY_MARGIN:
-                    i = followed
+                i = _followed(d2, int(guess), i)
         u, c, d = self._refine(p_W, i)
         r = p_W - c
         return ClosestPoint(u, i, c, d / math.sqrt(float(d @ d)), math.sqrt(float(r @ r)))
@@ -384,6 +384,15 @@ class PathCurve:
         X = np.asarray(positions_W, dtype=float).reshape(-1, 3)
         line = CurveLine(self)
         return np.array([line.closest(x).parameter for x in X])
+
+
+def _followed(d2: np.ndarray, guess: int, nearest: int) -> int:
+    """The entry of squared distances ``d2`` to keep: the local minimum downhill from
+    ``guess`` (the stretch followed), unless ``nearest`` is :data:`_CONTINUITY_MARGIN` nearer."""
+    followed = _downhill(d2, guess)
+    if math.sqrt(float(d2[followed])) <= math.sqrt(float(d2[nearest])) + _CONTINUITY_MARGIN:
+        return followed
+    return nearest
 
 
 def _downhill(d2: np.ndarray, k: int) -> int:

@@ -303,9 +303,10 @@ def ControlJointLimits(scenario, plant) -> JointLimits:
     """
     robot = scenario.robot
     origin = getattr(scenario, "source_path", "")
-    for name in robot.rate_limits or {}:
-        try:
-            joint_position_index(plant, name)
+    rates = {}
+    for name, value in (robot.rate_limits or {}).items():
+        try:  # looked up here, so that the message names this entry's key
+            rates[joint_position_index(plant, name)] = value
         except FixtureError as e:
             where = f"{origin}: " if origin else ""
             raise ScenarioError(f"{where}field 'robot.rate_limits.{name}': {e}") from None
@@ -314,7 +315,7 @@ def ControlJointLimits(scenario, plant) -> JointLimits:
             plant,
             rate_scale=robot.rate_scale,
             regularization=robot.regularization,
-            rates=robot.rate_limits,
+            rates=rates,
         )
     except FixtureError as e:
         raise ScenarioError(f"{origin}: field 'robot': {e}" if origin else str(e)) from None

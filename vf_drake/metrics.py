@@ -147,17 +147,14 @@ def _AtJointLimits(logs, limits) -> dict:
         read = log.robot_read()
         total += len(read.t)
         names = log.meta.get("joints") or [f"q{j}" for j in range(read.q.shape[1])]
+        seed = log.meta.get("seed")
         for side, on in (
             ("lower", read.q <= limits.lower + AT_LIMIT),
             ("upper", read.q >= limits.upper - AT_LIMIT),
         ):
             for j in np.flatnonzero(on.any(axis=0)).tolist():
-                entry = out.setdefault(
-                    f"{names[j]} ({side})",
-                    {"ticks": 0, "first_t": float(read.t[np.argmax(on[:, j])]), "seed": None},
-                )
-                if entry["seed"] is None:
-                    entry["seed"] = log.meta.get("seed")
+                first = {"ticks": 0, "first_t": float(read.t[np.argmax(on[:, j])])}
+                entry = out.setdefault(f"{names[j]} ({side})", {**first, "seed": seed})
                 entry["ticks"] += int(on[:, j].sum())
     for entry in out.values():
         entry["of"] = total

@@ -296,12 +296,10 @@ class VirtualFixtureProblem:
         """
         _check_phase_type(phase)
         # Flags are bools: a truthy 0.3 or "False" had relaxed the tolerances or moved the robot.
-        if not isinstance(relax, (bool, np.bool_)) or not isinstance(
-            input_valid, (bool, np.bool_)
-        ):
-            which = "relax" if not isinstance(relax, (bool, np.bool_)) else "input_valid"
-            value = relax if which == "relax" else input_valid
-            raise FixtureError(f"{which} must be True or False; got {value!r}")
+        if not (isinstance(relax, _BOOLS) and isinstance(input_valid, _BOOLS)):
+            for which, value in (("relax", relax), ("input_valid", input_valid)):
+                if not isinstance(value, _BOOLS):
+                    raise FixtureError(f"{which} must be True or False; got {value!r}")
         try:
             V_user = real_array(V_user)
         except (TypeError, ValueError):
@@ -468,6 +466,10 @@ class VirtualFixtureProblem:
         otherwise start there."""
         for fixture in self.fixtures:
             fixture.Reset()
+
+
+#: The types a flag argument may have (numpy's bool too).
+_BOOLS = (bool, np.bool_)
 
 
 def _check_phase_type(phase) -> None:

@@ -37,9 +37,9 @@ def PushVelocity(line: CurveLine, curve: PathCurve, p_WT, speed: float, stop_dis
     of the path; zero past its end.
     """
     c = line.closest(p_WT)
-    remaining = curve.length - float(curve.arc_length(c.parameter))
+    remaining = curve.remaining(c.parameter)
     if stop_distance > 0:
-        scale = min(max(remaining / stop_distance, 0.0), 1.0)
+        scale = min(remaining / stop_distance, 1.0)
     else:
         scale = float(remaining > 0)
     return speed * scale * c.tangent
@@ -91,8 +91,7 @@ class RemainingPath(Fixture):
         self.line = line
 
     def error(self, kinematics) -> float:
-        curve = self.line.curve
-        return max(curve.length - float(curve.arc_length(self.line.last.parameter)), 0.0)
+        return self.line.curve.remaining(self.line.last.parameter)
 
     def compute_rows(self, kinematics, V_desired, period) -> FixtureRows:
         empty = np.zeros((0, kinematics.J_WF.shape[1]))
