@@ -39,9 +39,11 @@ task: !SinusPathTask
   influence_distance: 1.0e-3      # pairs within 1 mm become rows
   max_pairs: 8
   # A damped approach to d_min (each step closes at most h/τ of the gap): the dynamic robot's
-  # servo lag then no longer carries the shaft into the margin — five trials, the closest
-  # 0.010 mm inside d_min, against 0.049 mm with a hard stop (approach_time: 0).
-  approach_time: 0.01
+  # servo lag then no longer carries the shaft into the margin. Five trials: each one's closest
+  # 0.510 ± 0.004 mm from the walls, never inside d_min (10 ms: 0.010 mm inside; a hard stop,
+  # approach_time: 0, 0.049 mm); pushed at 50 mm/s, 0.002 mm inside on 6 of 70 005 ticks
+  # (10 ms: 0.021 mm).
+  approach_time: 0.03
   keep_clear: true
 surgeon:
   wobble: 0.3

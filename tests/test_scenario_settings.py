@@ -19,7 +19,7 @@ def test_a_setting_changes_one_field_and_keeps_the_rest():
     assert type(changed.task).__name__ == "SinusPathTask"  # the task keeps its !Tag type
     assert changed.task.approach_time == 0.02
     assert changed.task.min_distance == scenario.task.min_distance
-    assert scenario.task.approach_time == 0.01  # the original is untouched
+    assert scenario.task.approach_time == 0.03  # the original is untouched
     assert changed.source_path == scenario.source_path  # relative models still resolve
 
 
