@@ -82,6 +82,11 @@ class SimulatedSurgeon(LeafSystem):
             ``twist`` that is the hand's physiological motion rather than its command: a
             motion-scaled master sees it unscaled, a joystick as a displacement of the stick.
 
+    What the task's intent tracks from sample to sample (a path's closest point) lives in the
+    task, not in the Context: the initialization event resets it (:meth:`Task.Reset
+    <vf_drake.tasks.base.Task.Reset>`), so that a Diagram simulated again, or a context
+    re-initialized, starts afresh. Two contexts simulated in alternation would share it.
+
     Args:
         task: The :class:`~vf_drake.tasks.base.Task` (gives ``intent`` and its frames).
         plant: The controller's plant (for the kinematics the intent needs).
@@ -123,7 +128,7 @@ class SimulatedSurgeon(LeafSystem):
         self._twist, self._intent, self._tremor_now, self._tremor_rate = (
             self.DeclareDiscreteState(6) for _ in range(4)
         )
-        self.DeclareInitializationDiscreteUpdateEvent(self._Sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._Sample)
         self.DeclareStateOutputPort("twist", self._twist)
         self.DeclareStateOutputPort("intent", self._intent)
@@ -135,6 +140,12 @@ class SimulatedSurgeon(LeafSystem):
             return 0
         value = self._phase_port.Eval(context)[0]
         return round(value) if math.isfinite(value) else 0
+
+    def _Initialize(self, context, discrete_state):
+        # A new run (a new Simulator, or a context re-initialized) starts the task's intent
+        # afresh: a path's closest point, tracked to where the last run ended, would start there.
+        self._task.Reset()
+        self._Sample(context, discrete_state)
 
     def _Sample(self, context, discrete_state):
         t = context.get_time()

@@ -141,6 +141,12 @@ class Task(ABC):
             phase: The active phase.
         """
 
+    def Reset(self) -> None:
+        """Forgets what :meth:`intent` tracks from sample to sample (a path's closest point),
+        for a new run from the start; the surgeon calls it at initialization. The default has
+        nothing to forget."""
+        return None
+
     def trace_frame(self) -> TaskFrame:
         """The frame whose path Meshcat traces; the command frame by default."""
         return self.command_frame()

@@ -289,6 +289,10 @@ class PathFollowing(Task):
     def command_frame(self):
         return self.tip
 
+    def Reset(self):
+        """Forgets the surgeon's closest point on the path: a new run starts at its start."""
+        self._intent_line.reset()
+
     def intent(self, t, kinematics, phase):
         # Push along the tangent at the tip's closest point, easing off before the end.
         if phase != 0:

@@ -223,6 +223,10 @@ class SinusPath(Task):
     def command_frame(self):
         return self.tip
 
+    def Reset(self):
+        """Forgets the surgeon's closest point on the path: a new run starts at its start."""
+        self._intent_line.reset()
+
     def intent(self, t, kinematics, phase):
         """Push along the path (easing off at its end), aim the shaft through the nostril and
         sway it sideways about the tip."""
