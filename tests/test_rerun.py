@@ -12,9 +12,12 @@ import pytest
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
+from vf_drake import FollowInput, StayOnPoint, VirtualFixtureProblem
 from vf_drake.cli import DIAGRAMS_DIR
 from vf_drake.diagram import BuildSimulation
 from vf_drake.scenario import LoadScenario
+
+from mixed_arm import Q0
 
 #: Simulated time of each run (s).
 DURATION = 0.4
@@ -76,3 +79,26 @@ def test_path_following_with_a_u_turn_reruns_as_it_ran():
 @pytest.mark.parametrize("name", ["path_following", "sinus_path"])
 def test_a_shipped_path_scenario_reruns_as_it_ran(name):
     _AssertReruns(_scenario(name))
+
+
+def test_the_problems_reset_forgets_the_close_in_backoff(arm, tip):
+    """A pivot 0.5 mm outside its tolerance beside a heavier FollowInput and no input: closing
+    in falls back and backs off (:mod:`vf_drake.program`). Reset, the problem closes in on its
+    first tick as a new one does, the hand now pushing toward the pivot; the backoff left from
+    the last run had skipped it (its step 56 % of a new problem's)."""
+    p_W0 = VirtualFixtureProblem(arm, [FollowInput("f", tip)]).FrameKinematics(Q0, "tip").p_WF
+
+    def problem():
+        pivot = StayOnPoint("pivot", tip, p_W0 + [5e-4, 0.0, 0.0], tolerance=1e-4)
+        return VirtualFixtureProblem(arm, [pivot, FollowInput("hand", tip, weight=4.0)])
+
+    used = problem()
+    q = Q0.copy()
+    for _ in range(40):
+        q = q + used.Solve(q, np.zeros(6), 1e-3).report.dq
+    used.Reset()
+    toward = np.array([0, 0, 0, 1e-3, 0, 0])  # 1 mm/s
+    reset = used.Solve(Q0, toward, 1e-3).report
+    new = problem().Solve(Q0, toward, 1e-3).report
+    np.testing.assert_array_equal(reset.dq, new.dq)
+    assert reset.solver_called == new.solver_called

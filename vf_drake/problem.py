@@ -461,11 +461,14 @@ class VirtualFixtureProblem:
         return [f.name for f in self.fixtures]
 
     def Reset(self) -> None:
-        """Forgets what the fixtures track from tick to tick (:meth:`Fixture.Reset`), for a new
-        run from the start: a path's closest point, tracked to its end by the last run, would
-        otherwise start there."""
+        """Forgets what the fixtures track from tick to tick (:meth:`Fixture.Reset`) and the
+        programs' backoffs (:meth:`~vf_drake.program.FixtureProgram.Reset`), for a new run
+        from the start: a path's closest point, tracked to its end by the last run, would
+        otherwise start there, and a backoff would skip the next run's first tries."""
         for fixture in self.fixtures:
             fixture.Reset()
+        for program in self.programs:
+            program.Reset()
 
 
 #: The types a flag argument may have (numpy's bool too).

@@ -248,10 +248,7 @@ class FixtureProgram:
         self._regularization = 2.0 * np.diag(joint_limits.regularization**2)
         self._min_regularization = 2.0 * float(np.min(joint_limits.regularization**2))
         self.unconstrained_first = bool(unconstrained_first)
-        self._skip_unconstrained = 0  # ticks left before the next try
-        self._unconstrained_backoff = 0  # the skip after the next miss
-        self._skip_close_in = 0  # likewise for closing in on a tolerance
-        self._close_in_backoff = 0
+        self.Reset()
         self._slots = [_Slot(f, self.prog, self.dq, n) for f in self.fixtures]
         offset = 0
         for slot in self._slots:
@@ -273,6 +270,14 @@ class FixtureProgram:
         self._lo = np.zeros(n)
         self._hi = np.zeros(n)
         self._eye = np.eye(n)  # the box's rows, for the active-set guess
+
+    def Reset(self) -> None:
+        """Forgets the backoffs, for a new run from the start: a run that ended in one would
+        otherwise skip the unconstrained try, or closing in, on the next run's first ticks."""
+        self._skip_unconstrained = 0  # ticks left before the next try
+        self._unconstrained_backoff = 0  # the skip after the next miss
+        self._skip_close_in = 0  # likewise for closing in on a tolerance
+        self._close_in_backoff = 0
 
     def _CheckRowShapes(self, rows) -> None:
         """Raises a FixtureError naming the first fixture whose rows have the wrong shapes (a
