@@ -129,6 +129,13 @@ class VirtualFixtureController(LeafSystem):
     clock too — a tick more than ``late_tick_factor`` periods behind the schedule its first tick
     set holds, and a stalled loop never sends the robot a burst of steps.
 
+    What the fixtures track from tick to tick (a path's closest point) and the programs'
+    backoffs live in the problem's Python objects, not in the Context: the initialization
+    event resets them (:meth:`~vf_drake.problem.VirtualFixtureProblem.Reset`), so that one
+    Diagram simulated again, or a context re-initialized, runs as it first did. Two contexts
+    of one Diagram simulated in alternation would share them: simulate one after the other, or
+    build a Diagram for each.
+
     Args:
         plant: The controlled robot's finalized MultibodyPlant (see
             :class:`~vf_drake.problem.VirtualFixtureProblem`).
