@@ -17,9 +17,9 @@ from vf_drake import (
     StayOnPoint,
     VirtualFixtureProblem,
 )
-from vf_drake.diagram import BuildSimulation
 from vf_drake.fixtures.base import DEFAULT_CAPTURE
 from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import RunScenario
 
 from mixed_arm import Q0
 
@@ -148,14 +148,42 @@ def test_a_scenario_fixture_that_starts_beyond_its_capture_is_warned_of(
         f"relative_to: tool_tip, point: [{offset}, 0, 0]}}]}}\n"
     )
     with caplog.at_level(logging.WARNING, logger="vf_drake"):
-        BuildSimulation(LoadScenario(path))
+        RunScenario(LoadScenario(path, duration=0.002), progress=False)
     messages = [r.getMessage() for r in caplog.records if r.name == "vf_drake"]
     if not warned:
         assert messages == []
         return
     assert messages == [
-        f"field 'task.fixtures[0]': fixture 'p' starts {offset * 1e3 - 0.1:.4g} mm outside its "
+        f"fixture 'p' starts {offset * 1e3 - 0.1:.4g} mm outside its "
         "tolerance, beyond its capture distance (2 mm): it will not pull the tool in on its "
         "own, only keep the error from growing while the user brings the tool in (a sign or a "
         "unit wrong in its point, direction or normal?)"
+    ]
+
+
+def test_a_python_fixture_that_starts_beyond_its_capture_is_warned_of_at_initialization(
+    arm, tip, tip_kinematics, caplog
+):
+    """The same warning for a controller built in Python, in a Diagram of one's own."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from vf_drake import VirtualFixtureController
+
+    far = StayOnPoint("far", tip, _offset_point(tip_kinematics, 0.01), tolerance=1e-4)
+    builder = DiagramBuilder()
+    controller = builder.AddSystem(VirtualFixtureController(arm, [far], control_period=H))
+    n = arm.num_positions()
+    state = builder.AddSystem(ConstantVectorSource(np.r_[Q0, np.zeros(n)]))
+    user = builder.AddSystem(ConstantVectorSource(STILL))
+    builder.Connect(state.get_output_port(), controller.GetInputPort("robot_state"))
+    builder.Connect(user.get_output_port(), controller.GetInputPort("user_input"))
+    with caplog.at_level(logging.WARNING, logger="vf_drake"):
+        Simulator(builder.Build()).Initialize()
+    messages = [r.getMessage() for r in caplog.records if r.name == "vf_drake"]
+    assert messages == [
+        "fixture 'far' starts 9.9 mm outside its tolerance, beyond its capture distance (2 mm): "
+        "it will not pull the tool in on its own, only keep the error from growing while the "
+        "user brings the tool in (a sign or a unit wrong in its point, direction or normal?)"
     ]

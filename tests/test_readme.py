@@ -21,12 +21,10 @@ def _yaml_block(starting: str) -> str:
 
 
 def test_the_fixture_list_example_runs_on_a_users_urdf(tmp_path):
-    block = _yaml_block("robot: {model: my_arm.urdf")
+    block = _yaml_block("robot:\n  model: my_arm.urdf")
     (tmp_path / "my_arm.urdf").write_text(ThreeJointUrdf(base="base_link", flange="tool0"))
     path = tmp_path / "example.yaml"
-    # The three joints away from their straight (singular) line.
-    start = "flange_frame: tool0, initial_positions: {j1: 0.2, j2: -0.1, j3: 0.3}}"
-    path.write_text(block.replace("flange_frame: tool0}", start, 1) + "duration: 0.5\n")
+    path.write_text(block + "duration: 0.5\n")  # as written, with a short run
     result = RunScenario(LoadScenario(path), progress=False)
     log = result.logs[0]
     assert np.all(log.status[:, 0] == 0), "no tick held"

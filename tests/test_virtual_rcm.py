@@ -167,6 +167,25 @@ def test_a_dynamic_revolution_meets_the_targets(path, tmp_path):
     assert figure.stat().st_size > 20_000
 
 
+def test_an_arm_its_servo_cannot_hold_holds_once_it_leaves_the_pivots_capture():
+    """Soft gains and no gravity compensation: the arm sags off the pivot. Stepping on from
+    each reading had followed it 126 mm off in 0.5 s with every tick OK; the tick now holds
+    (FIXTURE_LOST) once the pivot is beyond its 2 mm capture, and the arm settles near it."""
+    scenario = LoadScenario(SERIAL_ARM)
+    soft = dataclasses.replace(scenario.plant.pd, revolute_kp=2.0e3, revolute_kd=100.0)
+    plant = dataclasses.replace(scenario.plant, pd=soft, gravity_compensation=False)
+    m = short_run(SERIAL_ARM, duration=0.5, plant=plant).metrics
+    assert list(m["status_counts"]) == ["fixture_lost"], m["status_counts"]
+    first = m["first_reports"]["fixture_lost"]
+    assert first["fixtures"] == ["pivot"]
+    assert re.match(
+        r"the robot is 2\.\d+ mm outside fixture 'pivot' \(tolerance 0\.1 mm\), "
+        r"beyond its capture distance \(2 mm\)",
+        first["message"],
+    ), first["message"]
+    assert m["errors"]["pivot_error"]["max"] < 25.0  # mm: the static sag at the hold
+
+
 def test_the_serial_arm_needs_its_stiff_servo():
     """With the default revolute gains the sweep's inertial torques spoil the pivot."""
     scenario = LoadScenario(SERIAL_ARM)

@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vf_drake.capture_watch import CaptureWatch
 from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
 from vf_drake.errors import FixtureError
 from vf_drake.problem import VirtualFixtureProblem
@@ -108,6 +109,11 @@ class VirtualFixtureController(LeafSystem):
     agrees with that position within ``resync_steps`` rate-limited steps: a bad value read
     twice is not trusted the second time, and a robot truly knocked away resumes once its servo
     has brought it back.
+
+    A tick that would move holds instead (``FIXTURE_LOST``, :mod:`vf_drake.capture_watch`)
+    while a fixture's error at the step's start lies beyond its capture distance after it was
+    within it in this phase: no step leaves the capture, so the robot did not follow (a servo
+    that cannot hold it, a push), and stepping on from there would follow it off the fixture.
 
     Where each step starts (``step_from``): the paper's controller solves at the measured q and
     commands q + Δq, which is exact for a robot that reaches each command within the period (a
@@ -222,6 +228,10 @@ class VirtualFixtureController(LeafSystem):
         self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
         self._jump_rate_list = self._jump_rate.tolist()
         self._resync = resync_steps * limits.rate * self.control_period  # (n,), rad or m
+        # Which fixtures have been within their capture in the current phase (FIXTURE_LOST).
+        self._capture = CaptureWatch(self.problem.fixtures, n)
+        self._captured_state = self.DeclareDiscreteState(self._capture.initial_flags())
+        self._warned_of_capture = False
         self._report_state = self.DeclareAbstractState(
             AbstractValue.Make(TickReport(Status.OK, dq=np.zeros(n)))
         )
@@ -265,10 +275,16 @@ class VirtualFixtureController(LeafSystem):
         state.get_mutable_discrete_state(self._reading_state).set_value(
             np.r_[q, context.get_time(), 0.0]
         )
+        state.get_mutable_discrete_state(self._captured_state).set_value(
+            self._capture.initial_flags()
+        )
         # The errors at the start, measured without a step, so that the first logged sample
         # (published before the first tick) is the robot's and not a placeholder.
         self.problem.Reset()
         errors, goals = self.problem.Errors(q, phase=self._phase(context))
+        if not self._warned_of_capture:  # once, not on every trial's initialization
+            self._warned_of_capture = True
+            self._capture.WarnBeyondCapture(errors)
         state.get_mutable_discrete_state(self._errors_state).set_value(errors)
         if goals.size:
             state.get_mutable_discrete_state(self._goals_state).set_value(goals)
@@ -338,6 +354,10 @@ class VirtualFixtureController(LeafSystem):
                 f"{self.problem.safety.late_tick_factor:g} periods, safety.late_tick_factor)",
                 np.zeros(n),
             )
+        captured = discrete.get_mutable_vector(self._captured_state).get_mutable_value()
+        lost = self._capture.Check(result.fixture_errors, captured, phase, relax)
+        if lost is not None and report.moves:
+            report = lost
         if report.moves:
             command[:n] = start_q
             command[n:] = report.dq

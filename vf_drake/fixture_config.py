@@ -6,7 +6,6 @@ position and a MaintainDirection's direction its initial axis, so the fixture st
 (a line's or a cone's direction and a plane's normal must be given).
 """
 
-import logging
 import math
 from dataclasses import dataclass, field, fields
 
@@ -23,8 +22,6 @@ from vf_drake.fixtures import (
     StayAbovePlane,
     StayOnPoint,
 )
-
-_log = logging.getLogger("vf_drake")
 
 FIXTURE_TYPES = {
     "StayOnPoint": StayOnPoint,
@@ -201,7 +198,6 @@ def BuildFixture(config: FixtureConfig, context, *, field_name: str):
         fixture = _Construct(config, frame, k0, point, direction, common, fail)
     except FixtureError as e:
         fail(str(e))
-    _WarnIfBeyondCapture(fixture, k0, field_name)
     return fixture
 
 
@@ -241,26 +237,6 @@ def _Construct(config, frame, k0, point, direction, common, fail):
         )
     components = {"components": config.components} if config.components else {}
     return FollowInput(config.name, frame, **components, **common)
-
-
-def _WarnIfBeyondCapture(fixture, k0, field_name: str) -> None:
-    """Logs a warning when ``fixture`` starts farther outside its tolerance than its capture
-    distance: it will not pull the tool in (most often a sign or a unit in the file)."""
-    excess = fixture.violation(fixture.error(k0))
-    if excess > fixture.capture_distance:
-        scale, unit = fixture.error_unit
-        _log.warning(
-            "field '%s': fixture '%s' starts %.4g %s outside its tolerance, beyond its "
-            "capture distance (%.4g %s): it will not pull the tool in on its own, only keep "
-            "the error from growing while the user brings the tool in (a sign or a unit "
-            "wrong in its point, direction or normal?)",
-            field_name,
-            fixture.name,
-            excess * scale,
-            unit,
-            fixture.capture_distance * scale,
-            unit,
-        )
 
 
 def _Given(value) -> bool:

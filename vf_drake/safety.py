@@ -47,6 +47,10 @@ class Status(enum.IntEnum):
     #: its range: no robot gets there, so the encoder is faulty; the robot holds where it was
     #: last sent, and no step is taken from the reading.
     STATE_OUT_OF_RANGE = 13
+    #: The robot lies farther outside a fixture's tolerance than its capture distance, after
+    #: it had been within it: it did not follow the command (a servo that cannot hold it, a
+    #: push); the robot holds where it is (:mod:`vf_drake.capture_watch`).
+    FIXTURE_LOST = 14
 
     @property
     def reason(self) -> str:

@@ -1,0 +1,104 @@
+"""FIXTURE_LOST: the robot found beyond a fixture's capture, after it had been within it.
+
+No step the program takes lets a fixture's error leave its capture: within it the bound holds
+the error to its tolerance (or, outside, keeps it from growing). A measured error farther
+outside the tolerance than :attr:`~vf_drake.fixtures.base.Fixture.capture_distance`, on a
+fixture that was within its capture on an earlier tick of the same phase, therefore means the
+robot did not go where it was sent: a servo that cannot hold it (no gravity compensation, soft
+gains), a collision or a push. Stepping on from the reading would follow the robot off the
+fixture with every tick OK (a serial arm without gravity compensation fell 249 mm off a
+0.1 mm pivot in 1 s so); the tick holds instead, where the robot is, until the error is back
+within the capture or the user relaxes (the relax action lets the user bring the tool back, as
+for a fixture that starts beyond its capture). A fixture with ``capture_distance = inf`` is
+never lost.
+"""
+
+import logging
+
+import numpy as np
+
+from vf_drake.safety import Status, TickReport
+
+_log = logging.getLogger("vf_drake")
+
+
+class CaptureWatch:
+    """Which fixtures were within their capture, and the hold when one is found beyond it.
+
+    The flags live in the controller's Context (:meth:`initial_flags`): entry i is 1 while
+    fixture i (in the problem's column order) has been within its capture in the current
+    phase; the last entry is that phase (NaN before the first tick).
+    """
+
+    def __init__(self, fixtures, num_joints: int):
+        """``fixtures``: the problem's fixtures, in the order of its ``fixture_errors``."""
+        # Fixtures with no error of their own (an objective term, a speed cap) are never lost.
+        self._watched = [
+            (i, f) for i, f in enumerate(fixtures) if f.has_error and f.capture_distance < np.inf
+        ]
+        self._size = len(fixtures) + 1
+        self._hold_step = np.zeros(num_joints)
+
+    def initial_flags(self) -> np.ndarray:
+        """The flags of a run that has not ticked: none captured, no phase, shape (F + 1,)."""
+        flags = np.zeros(self._size)
+        flags[-1] = np.nan
+        return flags
+
+    def Check(self, errors: np.ndarray, flags: np.ndarray, phase: int, relaxed: bool):
+        """Updates ``flags`` (in place) from this tick's ``errors`` (SI, shape (F,), NaN where
+        not measured) and returns the FIXTURE_LOST :class:`TickReport`, or None.
+
+        While ``relaxed``, nothing is lost, and a fixture beyond its capture is no longer
+        counted as captured: released, it is one the user brings in.
+        """
+        if flags[-1] != phase:  # a new phase (or the first tick): its fixtures start afresh
+            flags[:] = 0.0
+            flags[-1] = phase
+        values = errors.tolist()
+        lost = None
+        for i, fixture in self._watched:
+            error = values[i]
+            if error != error:  # NaN: not in this phase, or not measured this tick
+                continue
+            excess = fixture.violation(error)
+            if excess <= fixture.capture_distance:
+                flags[i] = 1.0
+            elif relaxed:
+                flags[i] = 0.0
+            elif flags[i] and lost is None:
+                lost = (fixture, excess)
+        return None if lost is None else self._Report(*lost)
+
+    def WarnBeyondCapture(self, errors: np.ndarray) -> None:
+        """Logs a warning for each fixture whose error at the start, ``errors`` (SI, shape
+        (F,)), lies beyond its capture distance: it will not pull the tool in (most often a
+        sign or a unit wrong in its target)."""
+        values = errors.tolist()
+        for i, fixture in self._watched:
+            excess = fixture.violation(values[i]) if values[i] == values[i] else 0.0
+            if excess > fixture.capture_distance:
+                scale, unit = fixture.error_unit
+                _log.warning(
+                    "fixture '%s' starts %.4g %s outside its tolerance, beyond its capture "
+                    "distance (%.4g %s): it will not pull the tool in on its own, only keep "
+                    "the error from growing while the user brings the tool in (a sign or a "
+                    "unit wrong in its point, direction or normal?)",
+                    fixture.name,
+                    excess * scale,
+                    unit,
+                    fixture.capture_distance * scale,
+                    unit,
+                )
+
+    def _Report(self, fixture, excess: float) -> TickReport:
+        scale, unit = fixture.error_unit
+        message = (
+            f"the robot is {excess * scale:.4g} {unit} outside fixture '{fixture.name}' "
+            f"(tolerance {fixture.tolerance * scale:.4g} {unit}), beyond its capture distance "
+            f"({fixture.capture_distance * scale:.4g} {unit}), after it had been within it: it "
+            "did not follow the command (a servo without gravity compensation or too soft, a "
+            "collision, a push); holding where it is until it is back within the capture, or "
+            "the user relaxes"
+        )
+        return TickReport(Status.FIXTURE_LOST, (fixture.name,), message, self._hold_step)
