@@ -137,3 +137,23 @@ def test_the_port_holds_while_the_tip_is_steered_on_the_dynamic_arm(representati
         sim = result.simulations[0]
         sim.task.plot(result.logs, Kinematics(sim.model.plant), figure)
         assert figure.stat().st_size > 20_000
+
+
+def test_stepping_from_the_command_the_fixture_metrics_score_the_robot_not_the_command():
+    """A soft servo lags its commands off the port. Stepping from the command, the logged
+    errors are the command's (on the port); the fixture metrics and ``beyond_tolerance``
+    had read those — "nothing beyond", with the robot's port 0.77 mm out of its 0.1 mm."""
+    scenario = LoadScenario(
+        "diagrams/trocar.yaml",
+        duration=0.8,
+        settings=["plant.pd={revolute_kp: 2.0e3, revolute_kd: 100}", "plant.step_from=command"],
+    )
+    result = RunScenario(scenario, trials=1, progress=False)
+    m = result.metrics
+    log = result.logs[0]
+    assert log.meta["fixtures"][0] == "port"
+    logged = np.nanmax(np.abs(log.fixture_errors[:, 0])) * 1e3  # mm: the command's
+    robot = m["errors"]["port_error"]["max"]  # mm: the task's own, from the robot's q
+    assert logged < 0.1 < robot
+    assert m["errors"]["fixture.port"]["max"] == pytest.approx(robot, rel=1e-6)
+    assert m["beyond_tolerance"]["port"]["max"] == pytest.approx(robot - 0.1, rel=1e-6)

@@ -98,7 +98,7 @@ class CaptureWatch:
             f"(tolerance {fixture.tolerance * scale:.4g} {unit}), beyond its capture distance "
             f"({fixture.capture_distance * scale:.4g} {unit}), after it had been within it: it "
             "did not follow the command (a servo without gravity compensation or too soft, a "
-            "collision, a push); holding where it is until it is back within the capture, or "
-            "the user relaxes"
+            "collision, a push, noisy readings); holding where it is until it is back within "
+            "the capture, or the user relaxes"
         )
         return TickReport(Status.FIXTURE_LOST, (fixture.name,), message, self._hold_step)

@@ -126,7 +126,8 @@ class VirtualFixtureController(LeafSystem):
     far from the reading instead, so the command runs at most that far ahead of the robot and
     is never snapped back to it (snapped back, a robot 20 ms behind had been sent reversals of
     4.7 steps in one tick). A non-finite or jumping reading holds either way.
-    ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode.
+    ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode (a
+    run's metrics score the robot's instead: :func:`~vf_drake.simulation.RobotFixtureErrors`).
 
     A tick more than ``safety.late_tick_factor`` periods after the previous one holds
     (``LATE_TICK``). With a real robot the loop runs against the wall clock (``wall_clock``):

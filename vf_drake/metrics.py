@@ -55,13 +55,18 @@ from vf_drake.tasks.base import Series
 from vf_drake.tremor import TremorAttenuation
 
 
-def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None, joint_limits=None) -> dict:
+def ComputeMetrics(
+    scenario, logs, task, kinematics, fixtures=None, joint_limits=None, *, fixture_errors=None
+) -> dict:
     """Returns the metrics dict of the trials ``logs`` of ``scenario`` (see the module doc).
 
     ``fixtures`` are the controller's (the task's and the scenario's ``keep_clear:`` ones); by
     default the task's own. ``joint_limits`` (the controller's
     :class:`~vf_drake.fixtures.joint_limits.JointLimits`) gives ``at_joint_limits``: which
     joints the robot's readings put on a position limit, on how many ticks, first when.
+    ``fixture_errors``, one (k, F) array per log, replaces the logged errors in the
+    ``fixture.*`` metrics and ``beyond_tolerance`` (the robot's, where the logged ones are
+    the command's: :func:`~vf_drake.simulation.RobotFixtureErrors`).
     """
     if fixtures is None:
         fixtures = [f for p in task.phases() for f in p.fixtures]
@@ -69,10 +74,11 @@ def ComputeMetrics(scenario, logs, task, kinematics, fixtures=None, joint_limits
     per_trial: list[dict] = []
     excesses = {}  # fixture name: [(excess beyond, excess recovering, ticks) of each trial]
     slack = scenario.safety.bound_tolerance
-    for log in logs:
+    for j, log in enumerate(logs):
         series = {}
+        errors = log.fixture_errors if fixture_errors is None else fixture_errors[j]
         for i, name in enumerate(log.meta.get("fixtures", [])):
-            logged = log.fixture_errors[:, i]
+            logged = errors[:, i]
             column = logged[np.isfinite(logged)]
             fixture = fixtures.get(name)
             if fixture is None:  # a log of another task's fixture: its size in SI units

@@ -167,11 +167,42 @@ def RunScenario(
         if log_path and logs:
             SaveLogs(log_path, logs)
     kinematics = Kinematics(simulations[0].model.plant)
-    problem = simulations[0].controller.problem  # its fixtures: the task's and keep_clear's
+    controller = simulations[0].controller
+    problem = controller.problem  # its fixtures: the task's and keep_clear's
+    # Stepping from the command, the logged errors are the command's: score the robot's.
+    robot_errors = None
+    if controller.step_from == "command":
+        robot_errors = [RobotFixtureErrors(problem, log) for log in logs]
     metrics = ComputeMetrics(
-        scenario, logs, simulations[0].task, kinematics, problem.fixtures, problem.joint_limits
+        scenario,
+        logs,
+        simulations[0].task,
+        kinematics,
+        problem.fixtures,
+        problem.joint_limits,
+        fixture_errors=robot_errors,
     )
     return RunResult(logs, metrics, simulations, wall)
+
+
+def RobotFixtureErrors(problem, log) -> np.ndarray:
+    """Each fixture's error (SI) at the robot's logged positions ``log.q``, tick by tick, in
+    the tick's phase: shape (k, F), NaN where the robot was not read or a fixture is not in
+    the phase. With ``step_from="command"`` the controller's own ``fixture_errors`` are those
+    of the step's start, the command; these are the robot's (over LCM, its readings').
+
+    The problem's tracking (a path's closest point) is followed along the log and reset
+    before and after, so a run's problem is left as a new one.
+    """
+    problem.Reset()
+    try:
+        rows = [
+            problem.Errors(q, phase=int(phase) if math.isfinite(phase) else -1)[0]
+            for q, phase in zip(log.q, log.phase.tolist())
+        ]
+    finally:
+        problem.Reset()
+    return np.array(rows).reshape(log.ticks, len(problem.fixtures))
 
 
 #: The largest share of the machine's memory a run's logs may need: a run that exhausts it dies
