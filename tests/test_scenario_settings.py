@@ -60,7 +60,7 @@ def test_values_are_yaml_typed_as_in_a_file(setting, read, expected):
     [
         ("duration", "write FIELD=VALUE"),
         ("=3", "write FIELD=VALUE"),
-        ("task.fixtures.0.tolerance=1", "write FIELD=VALUE"),  # a list is set whole
+        ("task.fixtures.0.tolerance=1", "FIELD names an item of the list 'task.fixtures'"),
         ("duration=abc", "field 'duration': expected a number; got 'abc'"),
         ("task.aproach_time=1", "field 'task.aproach_time': unknown field of SinusPathTask"),
         ("bogus=1", "field 'bogus': unknown field of Scenario; valid choices: 'name',"),
@@ -75,6 +75,41 @@ def test_a_bad_setting_is_a_one_line_error_naming_it(setting, message):
         ApplySetting(LoadScenario(SINUS), setting)
     text = str(e.value)
     assert text.startswith(f"--set {setting!r}: ") and message in text and "\n" not in text
+
+
+GENERAL = (
+    "write FIELD=VALUE with FIELD a dotted field name (e.g. duration=2 or "
+    "task.approach_time=0.01); a list is set whole (e.g. --set 'task.fixtures=[{...}, ...]')"
+)
+
+
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ("duration", GENERAL),
+        (
+            "task.fixtures[0].tolerance_deg=1",
+            "FIELD names an item of the list 'task.fixtures', and a list is set whole: write "
+            "all its items (e.g. --set 'task.fixtures=[{...}, {...}]')",
+        ),
+        (
+            "phantoms.sinus.points.2=1",
+            "FIELD names an item of the list 'phantoms.sinus.points', and a list is set whole: "
+            "write all its items (e.g. --set 'phantoms.sinus.points=[{...}, {...}]')",
+        ),
+    ],
+)
+def test_a_list_item_setting_says_a_list_is_set_whole_and_how(setting, message):
+    with pytest.raises(ScenarioError) as e:
+        ApplySetting(LoadScenario(SINUS), setting)
+    assert str(e.value) == f"--set {setting!r}: {message}"
+
+
+def test_the_set_help_says_a_list_is_set_whole(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())  # as argparse wraps it
+    assert "a list is set whole, not an item of it ('task.fixtures=[{...}, ...]')" in help_text
 
 
 def test_the_cli_applies_settings_and_checks_their_ranges(tmp_path, capsys):

@@ -116,7 +116,8 @@ def _AddSetArgument(parser) -> None:
         default=[],
         metavar="FIELD=VALUE",
         help="change a scenario field, its dotted name and a YAML value "
-        "(task.approach_time=0.02, plant.pd.revolute_kp=1e4); repeatable",
+        "(task.approach_time=0.02, plant.pd.revolute_kp=1e4); a list is set whole, not an "
+        "item of it ('task.fixtures=[{...}, ...]'); repeatable",
     )
 
 

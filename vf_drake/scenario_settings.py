@@ -21,6 +21,10 @@ from vf_drake.errors import ScenarioError
 #: A dotted field name: identifiers (or a map's keys) separated by dots.
 _FIELD = re.compile(r"^[A-Za-z_][\w-]*(\.[A-Za-z_][\w-]*)*$")
 
+#: A field name that goes on into a list's item (``task.fixtures[0].x``, ``task.fixtures.0``):
+#: group 1 is the list's own name.
+_LIST_ITEM = re.compile(r"^([A-Za-z_][\w-]*(?:\.[A-Za-z_][\w-]*)*)(?:\[|\.\d)")
+
 
 def ApplySetting(scenario, setting: str):
     """The scenario with one ``FIELD=VALUE`` setting applied, as a new object.
@@ -38,14 +42,25 @@ def ApplySetting(scenario, setting: str):
     name, equals, value = setting.partition("=")
     name = name.strip()
     if not equals or not _FIELD.match(name):
-        raise ScenarioError(
-            f"--set {setting!r}: write FIELD=VALUE with FIELD a dotted field name "
-            "(e.g. duration=2 or task.approach_time=0.01)"
-        )
+        raise ScenarioError(f"--set {setting!r}: {_Malformed(name)}")
     value = value.strip() or "null"
     CheckYamlValue(value, where=f"--set {setting!r}: the value")
     text = _Nested(scenario, name.split("."), value)
     return load_typed(text, Scenario, where=f"--set {setting!r}", defaults=scenario)
+
+
+def _Malformed(name: str) -> str:
+    """What to write instead of a malformed setting of the field ``name``."""
+    item = _LIST_ITEM.match(name)
+    if item:
+        return (
+            f"FIELD names an item of the list '{item[1]}', and a list is set whole: write "
+            f"all its items (e.g. --set '{item[1]}=[{{...}}, {{...}}]')"
+        )
+    return (
+        "write FIELD=VALUE with FIELD a dotted field name (e.g. duration=2 or "
+        "task.approach_time=0.01); a list is set whole (e.g. --set 'task.fixtures=[{...}, ...]')"
+    )
 
 
 def _Nested(scenario, parts: list[str], value: str) -> str:
