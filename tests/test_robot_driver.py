@@ -21,10 +21,14 @@ from vf_drake.errors import FixtureError, ScenarioError
 from vf_drake.metrics import ComputeMetrics
 from vf_drake.robot_driver import (
     DRIVER_PLANT_MODES,
+    REFUSALS,
     BuildRobotDriver,
+    DriverSummary,
     LcmCommandServo,
     RobotStateEncoder,
+    RunRobotDriver,
     StartRobotDriver,
+    SummaryLine,
 )
 from vf_drake.robot_lcm import MakeRobotStateMessage
 from vf_drake.safety import Status
@@ -67,6 +71,9 @@ class ServoRig:
     def commands(self):
         return self.servo.GetOutputPort("commands").Eval(self.context)[0]
 
+    def refused(self):
+        return dict(zip(REFUSALS, self.servo.GetOutputPort("refused").Eval(self.context)))
+
 
 def test_the_servo_holds_its_start_then_follows_commands_by_name_at_their_rate():
     rig = ServoRig()
@@ -101,6 +108,32 @@ def test_the_servo_ignores_a_bad_or_old_command(names, q, t):
     rig.simulator.AdvanceTo(0.0015)  # read at 1 ms, commands still coming
     np.testing.assert_array_equal(rig.set_point()[:3], [1.0, 2.0, 3.0])
     assert rig.commands() == 1
+
+
+def test_the_servo_counts_each_refused_command_once_by_its_reason():
+    rig = ServoRig()
+    rig.simulator.AdvanceTo(0.0035)  # the subscriber's default, no command yet: none refused
+    assert set(rig.refused().values()) == {0.0}
+    rig.command(NAMES, [1.0, 2.0, 3.0], 0.010)
+    rig.simulator.AdvanceTo(0.0045)  # taken at 4 ms
+    rig.command(NAMES, [9.0, 9.0, 9.0], 0.009)  # older than the last: ignored, not refused
+    rig.simulator.AdvanceTo(0.0055)
+    for names, q, t, last in [
+        (NAMES, [np.nan, 0.0, 0.0], 0.011, 0.0085),  # read three times, counted once
+        (["a", "b"], [0.0, 0.0], 0.012, 0.0095),
+        (["a", "a", "b"], [0.0, 0.0, 0.0], 0.013, 0.0105),
+        (NAMES, [0.0, np.inf, 0.0], 0.014, 0.0115),
+    ]:
+        rig.command(names, q, t)
+        rig.simulator.AdvanceTo(last)
+    assert rig.refused() == {
+        "too large a step": 0.0,
+        "not finite": 2.0,
+        "a joint missing": 1.0,
+        "malformed": 1.0,
+    }
+    assert rig.commands() == 1
+    np.testing.assert_array_equal(rig.set_point()[:3], [1.0, 2.0, 3.0])
 
 
 def test_a_controller_run_again_is_a_new_session_once_commands_have_stopped():
@@ -412,6 +445,61 @@ def test_a_command_too_far_from_the_set_point_is_refused_and_counted(caplog):
     robot.AdvanceTo(0.0075)
     np.testing.assert_allclose(
         driver.servo.GetOutputPort("set_point").Eval(context)[:7], near, atol=1e-6
+    )
+
+
+def test_the_driver_summary_counts_every_refused_command_by_its_reason(caplog):
+    scenario = line_scenario(time_step=1e-3)
+    driver = BuildRobotDriver(scenario, plant_mode="kinematic", lcm=DrakeLcm("memq://"))
+    names = driver.servo.joint_names
+    robot = StartRobotDriver(driver, realtime_rate=0.0)
+    channel = scenario.plant.command_channel
+    far = driver.q0 + 2.0 * driver.servo.max_step
+    nan = np.r_[np.nan, driver.q0[1:]]
+    sent = [
+        MakeRobotStateMessage(names, driver.q0, 0.0).encode(),  # taken
+        MakeRobotStateMessage(names, far, 0.001).encode(),
+        MakeRobotStateMessage(names, nan, 0.002).encode(),
+        MakeRobotStateMessage(names[1:], driver.q0[1:], 0.003).encode(),
+        b"\x00junk",
+        MakeRobotStateMessage(names, nan, 0.005).encode(),
+    ]
+    for k, data in enumerate(sent):
+        driver.lcm.Publish(channel, data)
+        robot.AdvanceTo((k + 1.5) * 1e-3)  # each read on one servo cycle, at k + 1 ms
+    summary = DriverSummary(driver, robot.get_context(), wall_s=0.5)
+    assert summary == {
+        "simulated_s": pytest.approx(0.0065),
+        "wall_s": 0.5,
+        "commands": 1,
+        "refused": 5,
+        "refusals": {
+            "too large a step": 1,
+            "not finite": 2,
+            "a joint missing": 1,
+            "not an lcmt_robot_state": 1,
+        },
+    }
+    assert SummaryLine(summary) == (
+        "robot driver: stopped after 0.01 s, 1 commands taken, 5 refused (1 too large a step, "
+        "2 not finite, 1 a joint missing, 1 not an lcmt_robot_state)"
+    )
+    warned = [r.getMessage() for r in caplog.records if "refused a command" in r.getMessage()]
+    assert [w.split(":")[1] for w in warned] == [
+        " refused a command (too large a step)",
+        " refused a command (not finite)",
+        " refused a command (a joint missing)",
+    ]  # the first of each reason
+
+
+def test_the_driver_returns_and_prints_its_summary():
+    lines = []
+    summary = RunRobotDriver(
+        line_scenario(), plant_mode="kinematic", duration=0.02, say=lines.append
+    )
+    assert summary["commands"] == 0 and summary["refused"] == 0 and summary["refusals"] == {}
+    assert (
+        lines[-1] == SummaryLine(summary) == "robot driver: stopped after 0.02 s, 0 commands taken"
     )
 
 

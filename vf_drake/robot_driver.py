@@ -15,7 +15,9 @@ command that is malformed, not finite, or not newer than the last one (after com
 stopped for a moment, one of another time starts a new session: a controller run again). It
 refuses a command farther from its set-point than :data:`MAX_COMMAND_STEPS` steps of the
 joint's velocity limit over a control period, as a real driver refuses a discontinuous one:
-the robot holds its set-point, and the refusals are counted and the first is logged.
+the robot holds its set-point. Every command ignored or refused but an old one is counted by
+its reason (:data:`REFUSALS`, and a datagram that is not an ``lcmt_robot_state`` at all), and
+the first of each reason is logged.
 """
 
 import copy
@@ -31,10 +33,11 @@ from drake import lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 
 from vf_drake.errors import ScenarioError, SimulationError
-from vf_drake.robot_lcm import MakeRobotStateMessage, MessagePositions
+from vf_drake.lcm_bus import DroppingSerializer
+from vf_drake.robot_lcm import MakeRobotStateMessage, MessageFault, MessagePositions
 from vf_drake.robot_systems import WarnIfServoRings
 
 #: The plant modes a driver simulates.
@@ -47,9 +50,18 @@ STOPPED_PERIODS = 2.0
 #: the control period (the controller's own margin, ``AddLcmRobot``'s ``max_step_factor``).
 MAX_COMMAND_STEPS = 5.0
 
+#: Why LcmCommandServo refuses a command, in the order of its ``refused`` output: farther than
+#: ``max_step`` from the set-point; a joint's position NaN or infinite; a joint of the robot's
+#: not named; the counts disagreeing or a name twice.
+REFUSALS = ("too large a step", "not finite", "a joint missing", "malformed")
+
+#: What the driver's last line calls a datagram on the command channel that does not decode.
+UNDECODED = "not an lcmt_robot_state"
+
 # LcmCommandServo's bookkeeping state: [the latest command's utime (µs), the diagram time it
-# arrived (s), commands taken, commands refused, the last refused one's utime (µs)].
-_LATEST_UTIME, _ARRIVAL, _COUNT, _REFUSED, _REFUSED_UTIME = range(5)
+# arrived (s), commands taken, the last refused one's utime (µs), then the commands refused
+# for each of REFUSALS].
+_LATEST_UTIME, _ARRIVAL, _COUNT, _REFUSED_UTIME, _REFUSED = range(5)
 
 _log = logging.getLogger("vf_drake")
 
@@ -77,8 +89,10 @@ class LcmCommandServo(LeafSystem):
             their ``utime`` difference — until no new command has come for
             :data:`STOPPED_PERIODS` control periods, then 0.
         commands: How many good commands were taken, size 1.
-        refused: How many good, newer commands were refused for being more than ``max_step``
-            from the set-point, size 1.
+        refused: How many commands were refused for each of :data:`REFUSALS` (in that order),
+            size 4: a command is counted once (by its ``utime``) however often it is read. A
+            good command older than the last one taken is ignored, not counted (after a pause
+            it starts a new session).
 
     Args:
         joint_names: The robot's joint names in position order (commands match by name).
@@ -115,11 +129,12 @@ class LcmCommandServo(LeafSystem):
             "message", AbstractValue.Make(lcmt_robot_state())
         )
         self._set_point = self.DeclareDiscreteState(np.r_[q0, np.zeros(n)])
-        self._book = self.DeclareDiscreteState(np.array([-1.0, -math.inf, 0.0, 0.0, -1.0]))
+        book = np.r_[-1.0, -math.inf, 0.0, -1.0, np.zeros(len(REFUSALS))]
+        self._book = self.DeclareDiscreteState(book)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
         self.DeclareStateOutputPort("set_point", self._set_point)
-        self.DeclareVectorOutputPort("commands", 1, self._CalcCount(_COUNT))
-        self.DeclareVectorOutputPort("refused", 1, self._CalcCount(_REFUSED))
+        self.DeclareVectorOutputPort("commands", 1, self._CalcCommands)
+        self.DeclareVectorOutputPort("refused", len(REFUSALS), self._CalcRefused)
 
     def _Update(self, context, discrete_state):
         n = self._n
@@ -130,6 +145,8 @@ class LcmCommandServo(LeafSystem):
         now = context.get_time()
         stopped = now - book[_ARRIVAL] > self._stopped_after
         good = q is not None and np.all(np.isfinite(q))
+        if not good:
+            self._RefuseMalformed(message, q, book)
         newer = message.utime > book[_LATEST_UTIME]
         # Once commands have stopped, another utime starts a new session (a controller run
         # again counts its time from 0; the last message of the one before stays read).
@@ -148,35 +165,56 @@ class LcmCommandServo(LeafSystem):
         elif stopped:
             set_point[n:] = 0.0  # commands stopped: hold the last one
 
+    def _RefuseMalformed(self, message, q, book) -> None:
+        """Counts a command that does not give every joint a finite position (q None or not
+        finite) by its reason; the subscriber's default (no command yet) is none."""
+        if not message.num_joints and not message.joint_name:
+            return
+        fault = MessageFault(message, self.joint_names)
+        if q is not None:
+            reason = "not finite"
+        elif fault.startswith("malformed"):
+            reason = "malformed"
+        else:
+            reason = "a joint missing"
+        self._Refuse(reason, message.utime, book, fault)
+
     def _TooFar(self, q, set_point, utime, book) -> bool:
-        """Whether a command q is beyond ``max_step`` of the set-point: then it is counted (once
-        per message, read again each cycle while it is the latest) and the first is logged."""
+        """Whether a command q is beyond ``max_step`` of the set-point: then it is refused."""
         if self.max_step is None:
             return False
         far = np.abs(q - set_point) / self.max_step
         if np.all(far <= 1.0):
             return False
-        if utime == book[_REFUSED_UTIME]:
-            return True
-        book[_REFUSED_UTIME] = utime
-        book[_REFUSED] += 1.0
-        if book[_REFUSED] == 1.0:
-            worst = int(np.argmax(far))
-            _log.warning(
-                "robot driver: refused a command %.3g from the set-point at joint '%s' (rad or "
-                "m), %.3g × max_step %.3g; later refusals are counted, not logged",
-                q[worst] - set_point[worst],
-                self.joint_names[worst],
-                far[worst],
-                self.max_step[worst],
-            )
+        worst = int(np.argmax(far))
+        detail = (
+            f"{q[worst] - set_point[worst]:.3g} from the set-point at joint "
+            f"'{self.joint_names[worst]}' (rad or m), {far[worst]:.3g} × max_step "
+            f"{self.max_step[worst]:.3g}"
+        )
+        self._Refuse("too large a step", utime, book, detail)
         return True
 
-    def _CalcCount(self, entry: int):
-        def calc(context, output):
-            output.SetFromVector([context.get_discrete_state(self._book).value()[entry]])
+    def _Refuse(self, reason: str, utime, book, detail: str) -> None:
+        """Counts a refused command under ``reason`` once per message (it is read again each
+        cycle while it is the latest) and logs the first of each reason with ``detail``."""
+        if utime == book[_REFUSED_UTIME]:
+            return
+        book[_REFUSED_UTIME] = utime
+        entry = _REFUSED + REFUSALS.index(reason)
+        book[entry] += 1.0
+        if book[entry] == 1.0:
+            _log.warning(
+                "robot driver: refused a command (%s): %s; later ones are counted, not logged",
+                reason,
+                detail,
+            )
 
-        return calc
+    def _CalcCommands(self, context, output):
+        output.SetFromVector([context.get_discrete_state(self._book).value()[_COUNT]])
+
+    def _CalcRefused(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._book).value()[_REFUSED:])
 
 
 class RobotStateEncoder(LeafSystem):
@@ -222,6 +260,7 @@ class RobotDriver(NamedTuple):
     plant: object  # the dynamic MultibodyPlant, or None for the kinematic robot
     q0: np.ndarray
     lcm: object
+    decoder: DroppingSerializer  # the command channel's: ``dropped`` counts what did not decode
 
 
 def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> RobotDriver:
@@ -240,7 +279,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     from vf_drake.diagram import AddSimulatedRobot, ControlJointLimits, MakeControlModel
     from vf_drake.errors import format_choices
     from vf_drake.kinematics import joint_names
-    from vf_drake.lcm_bus import OpenLcm, Subscriber
+    from vf_drake.lcm_bus import OpenLcm
 
     if plant_mode not in DRIVER_PLANT_MODES:
         raise ScenarioError(
@@ -256,9 +295,9 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
         lcm = OpenLcm(config.lcm_url, "plant.lcm_url")
     builder = DiagramBuilder()
     interface = builder.AddNamedSystem("driver_lcm", LcmInterfaceSystem(lcm))
+    decoder = DroppingSerializer(lcmt_robot_state, config.command_channel)  # counts the junk
     commands = builder.AddNamedSystem(
-        "driver_lcm.commands",
-        Subscriber(config.command_channel, lcmt_robot_state, interface),
+        "driver_lcm.commands", LcmSubscriberSystem(config.command_channel, decoder, interface)
     )
     # The robot's own velocity limits (the controller's are these × rate_scale).
     unscaled = dataclasses.replace(
@@ -290,7 +329,7 @@ def BuildRobotDriver(scenario, *, plant_mode: str = "dynamic", lcm=None) -> Robo
     diagram.set_name(f"{scenario.name or 'robot'}_driver")
     if plant_mode == "dynamic":
         WarnIfServoRings(model.plant, model.q0, config.pd)
-    return RobotDriver(diagram, servo, plant, model.q0, lcm)
+    return RobotDriver(diagram, servo, plant, model.q0, lcm, decoder)
 
 
 def StartRobotDriver(driver: RobotDriver, *, realtime_rate: float = 1.0) -> Simulator:
@@ -313,7 +352,9 @@ def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=
         say: Called with a line at the start and one at the end (stderr by default).
 
     Returns:
-        ``{"simulated_s", "wall_s", "commands", "refused"}``.
+        ``{"simulated_s", "wall_s", "commands", "refused", "refusals"}`` (s, s, counts):
+        ``refused`` the commands refused, ``refusals`` how many for each reason that had any
+        (of :data:`REFUSALS` and :data:`UNDECODED`), e.g. ``{"too large a step": 3}``.
 
     Raises:
         SimulationError: Drake could not step the simulated robot (its plant diverged, say).
@@ -342,21 +383,39 @@ def RunRobotDriver(scenario, *, plant_mode: str = "dynamic", duration=None, say=
             raise
         stopped = StoppedBecause(e, plant_mode, context.get_time())
         raise SimulationError(f"robot driver {stopped}") from e
-    servo_context = driver.servo.GetMyContextFromRoot(context)
-    summary = {
-        "simulated_s": context.get_time(),
-        "wall_s": time.perf_counter() - start,
-        "commands": int(driver.servo.GetOutputPort("commands").Eval(servo_context)[0]),
-        "refused": int(driver.servo.GetOutputPort("refused").Eval(servo_context)[0]),
-    }
-    refused = (
-        f", {summary['refused']} refused (more than {MAX_COMMAND_STEPS:g} rate-limited steps "
-        "from the set-point)"
-        if summary["refused"]
-        else ""
-    )
-    say(
-        f"robot driver: stopped after {summary['simulated_s']:.2f} s, "
-        f"{summary['commands']} commands taken{refused}"
-    )
+    summary = DriverSummary(driver, context, wall_s=time.perf_counter() - start)
+    say(SummaryLine(summary))
     return summary
+
+
+def DriverSummary(driver: RobotDriver, root_context, *, wall_s: float) -> dict:
+    """What the driver did by ``root_context``'s time: :func:`RunRobotDriver`'s result.
+
+    ``refusals`` has the reasons that had any, in the order of :data:`REFUSALS` then
+    :data:`UNDECODED`; ``wall_s`` (s) is passed through.
+    """
+    servo = driver.servo
+    servo_context = servo.GetMyContextFromRoot(root_context)
+    counts = servo.GetOutputPort("refused").Eval(servo_context)
+    pairs = [*zip(REFUSALS, counts), (UNDECODED, driver.decoder.dropped)]
+    refusals = {reason: int(n) for reason, n in pairs if n}
+    return {
+        "simulated_s": root_context.get_time(),
+        "wall_s": wall_s,
+        "commands": int(servo.GetOutputPort("commands").Eval(servo_context)[0]),
+        "refused": sum(refusals.values()),
+        "refusals": refusals,
+    }
+
+
+def SummaryLine(summary: dict) -> str:
+    """The driver's last line: ``"robot driver: stopped after 2.00 s, 200 commands taken, 150
+    refused (100 too large a step, 50 not finite)"`` (no refusals: nothing after "taken")."""
+    line = (
+        f"robot driver: stopped after {summary['simulated_s']:.2f} s, "
+        f"{summary['commands']} commands taken"
+    )
+    if not summary["refused"]:
+        return line
+    reasons = ", ".join(f"{n} {reason}" for reason, n in summary["refusals"].items())
+    return f"{line}, {summary['refused']} refused ({reasons})"
