@@ -358,6 +358,7 @@ NO_RATES_URDF = """<robot name="arm"><link name="base"/>
 <origin xyz="0 0 0.3"/><limit lower="-1" upper="1" effort="1"/></joint>
 <joint name="flange" type="fixed"><parent link="l1"/><child link="tool_flange"/></joint>
 </robot>"""
+RATED_URDF = NO_RATES_URDF.replace('effort="1"', 'effort="1" velocity="1.5"')
 NO_FRAMES = (
     "<sdf version='1.9'><model name='blob'><link name='blob'><inertial><mass>1</mass>"
     "</inertial></link></model></sdf>"
@@ -500,6 +501,14 @@ REFUSED_ON_BUILD = [
         "field 'robot': joint limits: every rate limit must be finite and > 0; not so for ['j1'] "
         "(set one in the robot model, or in a scenario's robot.rate_limits)",
     ),
+    (  # had replaced the model's 1.5 rad/s, silently
+        "rate_limit_above_the_models",
+        {"arm.urdf": RATED_URDF},
+        "robot: {model: arm.urdf, rate_limits: {j1: 100}}\n" + TASK,
+        "field 'robot.rate_limits.j1': 100 for joint 'j1' is above the model's own velocity "
+        "limit, 1.5 (rad/s or m/s); a rate limit may only tighten the model's, or give one "
+        "where the model has none",
+    ),
     (
         "rate_limit_of_no_joint",
         {},
@@ -620,10 +629,13 @@ def test_a_static_phantom_without_a_pose_stays_where_its_file_puts_it(tmp_path):
     assert list(X_WB.translation()) == [0.3, 0.0, 0.0]
 
 
-def test_a_model_without_rate_limits_runs_with_the_scenarios(tmp_path):
+@pytest.mark.parametrize(
+    "model", [NO_RATES_URDF, RATED_URDF], ids=["model_without_rate_limits", "below_the_models"]
+)
+def test_a_scenarios_rate_limit_gives_or_tightens_the_models(tmp_path, model):
     path = _scene_files(
         tmp_path,
-        {"arm.urdf": NO_RATES_URDF},
+        {"arm.urdf": model},
         "robot: {model: arm.urdf, rate_limits: {j1: 0.5}}\n" + TASK,
     )
     controller = BuildSimulation(LoadScenario(path)).controller

@@ -152,6 +152,18 @@ def test_a_rate_limit_given_by_joint_name_replaces_the_models(arm, tip, tip_kine
         JointLimits.FromPlant(arm, rates={"j9": 1.0})
 
 
+def test_a_rate_limit_above_the_models_own_is_refused(arm):
+    model = JointLimits.FromPlant(arm).rate
+    assert JointLimits.FromPlant(arm, rates={"j3": model[2]}).rate[2] == model[2]  # equal: taken
+    with pytest.raises(FixtureError) as info:
+        JointLimits.FromPlant(arm, rates={"j3": 2 * model[2]})
+    assert str(info.value) == (
+        f"joint limits: cannot set a rate limit: {2 * model[2]:g} for joint 'j3' is above the "
+        f"model's own velocity limit, {model[2]:g} (rad/s or m/s); a rate limit may only "
+        "tighten the model's, or give one where the model has none"
+    )
+
+
 def test_joint_outside_its_range_may_only_come_back(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm)
     q = Q0.copy()

@@ -37,6 +37,7 @@ from vf_drake.clearance.config import AddToPhases, BuildKeepClear
 from vf_drake.controller import VirtualFixtureController
 from vf_drake.errors import FixtureError, ScenarioError
 from vf_drake.fixtures import JointLimits
+from vf_drake.fixtures.joint_limits import CheckRateLimit
 from vf_drake.inputs.sources import AddInputSource
 from vf_drake.inputs.surgeon import SimulatedSurgeon
 from vf_drake.kinematics import TaskFrame, joint_names, joint_position_index
@@ -299,14 +300,17 @@ def ControlJointLimits(scenario, plant) -> JointLimits:
 
     Raises:
         ScenarioError: naming the scenario's file, if a joint has no rate limit (the model
-            has none, nor ``rate_limits``) or ``rate_limits`` names no joint of the robot.
+            has none, nor ``rate_limits``), or ``rate_limits`` names no joint of the robot or
+            is above the model's own limit of a joint.
     """
     robot = scenario.robot
     origin = getattr(scenario, "source_path", "")
     rates = {}
     for name, value in (robot.rate_limits or {}).items():
-        try:  # looked up here, so that the message names this entry's key
-            rates[joint_position_index(plant, name)] = value
+        try:  # looked up and checked here, so that the message names this entry's key
+            index = joint_position_index(plant, name)
+            CheckRateLimit(plant, index, value)
+            rates[index] = value
         except FixtureError as e:
             where = f"{origin}: " if origin else ""
             raise ScenarioError(f"{where}field 'robot.rate_limits.{name}': {e}") from None

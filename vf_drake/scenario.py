@@ -58,7 +58,8 @@ class RobotConfig:
         flange_frame: The frame the tool is welded to.
         rate_scale: Factor on the joint velocity limits (the rate limits of eq. 22.6).
         rate_limits: Joint name → q̇_max (rad/s or m/s), in place of the model's own velocity
-            limit (for a model without them); ``rate_scale`` applies to these too.
+            limit (for a model without them) or below it, never above (refused on build);
+            ``rate_scale`` applies to these too.
         regularization: The W_q weight of every joint (§22.2.2; 1e-3 … 1e-9 in the paper).
     """
 
