@@ -179,3 +179,11 @@ def test_goal_errors_are_the_measures_errors_in_or_out_of_the_program(arm, tip, 
     )
     # Measured at q, not at the Q0 the fixtures were made at.
     assert abs(result.goal_errors[0] - in_program.error(k)) > 1e-4
+
+
+def test_only_closer_is_exported_as_the_other_fixtures_are():
+    import vf_drake
+    import vf_drake.fixtures
+
+    assert vf_drake.OnlyCloser is vf_drake.fixtures.OnlyCloser is OnlyCloser
+    assert "OnlyCloser" in vf_drake.__all__ and "OnlyCloser" in vf_drake.fixtures.__all__
