@@ -68,6 +68,19 @@ def test_simulate_options_override_the_scenario(tmp_path):
     assert json.loads(metrics.read_text())["ticks"] == 11
 
 
+def test_simulate_help_says_the_run_options_default_to_the_scenarios(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())  # as argparse wraps it
+    for expected in (
+        "simulated seconds per trial (default: the scenario's duration)",
+        "number of trials, seeds seed, seed+1, ... (default: the scenario's trials)",
+        "random seed of the first trial (default: the scenario's seed)",
+        "control period (s) (default: the scenario's control_period)",
+    ):
+        assert expected in help_text
+
+
 def test_list_prints_one_line_per_scenario(capsys):
     assert main(["list"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()

@@ -50,10 +50,20 @@ def _parser():
 
     simulate = sub.add_parser("simulate", help="simulate a scenario and report its metrics")
     simulate.add_argument("scenario", help="a scenario YAML file, or the name of a shipped one")
-    simulate.add_argument("--duration", type=float, help="simulated seconds per trial")
+    simulate.add_argument(
+        "--duration",
+        type=float,
+        help="simulated seconds per trial (default: the scenario's duration)",
+    )
     _AddSetArgument(simulate)
-    simulate.add_argument("--trials", type=int, help="number of trials (seeds seed, seed+1, ...)")
-    simulate.add_argument("--seed", type=int, help="random seed of the first trial")
+    simulate.add_argument(
+        "--trials",
+        type=int,
+        help="number of trials, seeds seed, seed+1, ... (default: the scenario's trials)",
+    )
+    simulate.add_argument(
+        "--seed", type=int, help="random seed of the first trial (default: the scenario's seed)"
+    )
     simulate.add_argument(
         "--jobs",
         type=_positive_int,
@@ -69,7 +79,11 @@ def _parser():
     simulate.add_argument(
         "--lcm-url", help="with --plant lcm, the robot's LCM URL (default: plant.lcm_url)"
     )
-    simulate.add_argument("--control-period", type=float, help="control period (s)")
+    simulate.add_argument(
+        "--control-period",
+        type=float,
+        help="control period (s) (default: the scenario's control_period)",
+    )
     simulate.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
     simulate.add_argument(
         "--meshcat-host",
