@@ -228,3 +228,45 @@ def test_initial_position_outside_limits_is_refused(tmp_path):
     path = _write(tmp_path, "robot: {initial_positions: {stage_x: 0.5}}\n" + MINIMAL_TASK)
     with pytest.raises(ScenarioError, match=r"0.5 is outside the joint's limits \[-0.05, 0.05\]"):
         MakeControlModel(LoadScenario(path))
+
+
+@pytest.mark.parametrize(
+    "plant, warned",
+    [
+        ("{mode: kinematic, pacing: sleep}", True),
+        ("{mode: dynamic, pacing: sleep}", True),
+        ("{mode: lcm, lcm_url: 'udpm://239.255.76.67:7667', pacing: sleep}", False),
+        ("{mode: kinematic, pacing: spin}", False),  # its default: nothing to say
+        ("{mode: kinematic}", False),
+    ],
+)
+def test_pacing_outside_lcm_mode_is_warned_of_once_on_load(tmp_path, caplog, plant, warned):
+    path = _write(tmp_path, f"plant: {plant}\n" + MINIMAL_TASK)
+    scenario = LoadScenario(path)
+    said = [r.getMessage() for r in caplog.records if "plant.pacing" in r.getMessage()]
+    expected = (
+        f"{path}: field 'plant.pacing': 'sleep' applies only to plant.mode: lcm; this plant is "
+        f"'{scenario.plant.mode}', which ignores it"
+    )
+    assert said == ([expected] if warned else [])
+
+
+def test_the_cli_plant_mode_is_the_one_warned_of(monkeypatch, caplog):
+    """``--plant lcm`` makes a file's ``pacing`` apply; ``--plant kinematic`` makes it unread."""
+    import vf_drake.simulation
+    from vf_drake.cli import main
+
+    modes = []
+
+    def stop(scenario, **kwargs):  # the scenario as it would run; no run
+        modes.append(scenario.plant.mode)
+        raise ScenarioError("stopped before the run")
+
+    monkeypatch.setattr(vf_drake.simulation, "RunScenario", stop)
+    argv = ["simulate", "virtual_rcm", "--set", "plant.pacing=sleep", "--set"]
+    assert main([*argv, "plant.mode=kinematic", "--plant", "lcm"]) == 2
+    assert not [r for r in caplog.records if "plant.pacing" in r.getMessage()]
+    assert main([*argv, "plant.mode=lcm", "--plant", "kinematic"]) == 2
+    said = [r.getMessage() for r in caplog.records if "plant.pacing" in r.getMessage()]
+    assert len(said) == 1 and said[0].endswith("this plant is 'kinematic', which ignores it")
+    assert modes == ["lcm", "kinematic"]

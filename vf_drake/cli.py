@@ -170,17 +170,16 @@ def _simulate(args) -> int:
     from vf_drake.simulation import Kinematics, RunScenario
 
     path = ScenarioPath(args.scenario)
+    plant = [f"plant.mode={args.plant}"] if args.plant else []  # after --set, checked with it
     scenario = LoadScenario(
         path,
-        settings=args.set,
+        settings=[*args.set, *plant],
         duration=args.duration,
         control_period=args.control_period,
         trials=args.trials,
         seed=args.seed,
     )
     _CheckOutputs(args)  # once the scenario loads: a bad file makes no output folder
-    if args.plant:
-        scenario.plant.mode = args.plant
     if args.lcm_url is not None and scenario.plant.mode != "lcm":
         raise ScenarioError(
             f"argument --lcm-url: the robot's LCM URL, for a run with --plant lcm; this run's "

@@ -12,6 +12,7 @@ loader: no code runs from YAML) and checks every value; a bad file raises
 """
 
 import dataclasses
+import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,8 @@ from vf_drake.pacing import PACINGS
 from vf_drake.safety import SafetyLimits
 from vf_drake.tasks import TaskConfig, task_config_names
 from vf_drake.tasks.fixture_list import FixtureListTask
+
+_log = logging.getLogger("vf_drake")
 
 PLANT_MODES = ("kinematic", "dynamic", "lcm")
 
@@ -289,7 +292,22 @@ def LoadScenario(path, *, settings=(), **overrides) -> Scenario:
         for setting in settings:
             scenario = ApplySetting(scenario, setting)
     CheckScenario(scenario, origin=str(path))
+    WarnOfUnreadFields(scenario, origin=str(path))
     return scenario
+
+
+def WarnOfUnreadFields(scenario: Scenario, *, origin: str = "<scenario>") -> None:
+    """Logs a warning (the ``vf_drake`` logger) for each field set away from its default that
+    the scenario's plant mode does not read: ``plant.pacing``, which only lcm mode reads."""
+    pacing = scenario.plant.pacing
+    if scenario.plant.mode != "lcm" and pacing != PlantConfig.pacing:
+        _log.warning(
+            "%s: field 'plant.pacing': %r applies only to plant.mode: lcm; this plant is %r, "
+            "which ignores it",
+            origin,
+            pacing,
+            scenario.plant.mode,
+        )
 
 
 def LoadScenarioText(text: str, *, origin: str = "<string>") -> Scenario:
