@@ -1,12 +1,15 @@
 """The vf-drake command line: simulate (metrics, log, plot, record), list, and clear errors."""
 
+import io
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 
+from vf_drake import cli
 from vf_drake.cli import DIAGRAMS_DIR, main
 from vf_drake.logs import LoadLogs
 
@@ -212,3 +215,82 @@ def test_jobs_runs_trials_in_processes_and_refuses_nonsense(tmp_path, capsys):
             check=False,
         )
         assert run.returncode == 2 and "--jobs: must be an integer ≥ 1" in run.stderr
+
+
+class FakeMeshcat:
+    """``GetNumActiveConnections`` from a list (its last value repeated), as browsers come."""
+
+    def __init__(self, connections):
+        self.connections = list(connections)
+        self.asked = 0
+
+    def GetNumActiveConnections(self):
+        self.asked += 1
+        return self.connections[min(self.asked, len(self.connections)) - 1]
+
+    def web_url(self):
+        return "http://localhost:7000"
+
+
+class Terminal(io.StringIO):
+    """A stdin that is a terminal, holding what the user types."""
+
+    def isatty(self):
+        return True
+
+
+class CtrlC(Terminal):
+    """A terminal whose user presses Ctrl-C."""
+
+    def readline(self, *args):
+        raise KeyboardInterrupt
+
+
+def test_meshcat_waits_for_a_browser_before_the_run(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "MESHCAT_POLL", 0.0)
+    meshcat = FakeMeshcat([0, 0, 0, 1])
+    assert cli.WaitForBrowser(meshcat, 60.0) is True
+    assert meshcat.asked == 4  # asked until one connected, then run
+    assert capsys.readouterr().err == (
+        "Meshcat: open http://localhost:7000 in a browser; the run starts when it connects "
+        "(at most 60 s from now)\n"
+    )
+
+
+def test_meshcat_runs_anyway_when_no_browser_connects_in_time(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "MESHCAT_POLL", 0.01)
+    start = time.monotonic()
+    assert cli.WaitForBrowser(FakeMeshcat([0]), 0.05) is False
+    assert 0.05 <= time.monotonic() - start < 1.0
+    assert capsys.readouterr().err.endswith("Meshcat: no browser connected in 0.05 s; running\n")
+    assert cli.WaitForBrowser(FakeMeshcat([0]), 0.0) is False  # no wait, nothing said
+    assert cli.WaitForBrowser(FakeMeshcat([2]), 60.0) is True  # already there: no wait
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("terminal", [Terminal, CtrlC])
+def test_meshcat_stays_up_after_the_run_until_enter_at_a_terminal(monkeypatch, capsys, terminal):
+    stdin = terminal("\nmore\n")
+    monkeypatch.setattr(sys, "stdin", stdin)
+    cli.KeepMeshcatUp(FakeMeshcat([1]))  # Ctrl-C ends the wait as Enter does
+    assert capsys.readouterr().err == (
+        "Meshcat: the run is over; http://localhost:7000 stays up until you press Enter\n"
+    )
+    assert stdin.read() == ("more\n" if terminal is Terminal else "\nmore\n")  # the Enter read
+    batch = io.StringIO("\n")
+    monkeypatch.setattr(sys, "stdin", batch)
+    cli.KeepMeshcatUp(FakeMeshcat([1]))  # not a terminal: no wait
+    assert capsys.readouterr().err == "" and batch.read() == "\n"
+
+
+def test_simulate_with_meshcat_prints_its_url_and_does_not_wait_in_a_batch(monkeypatch, capsys):
+    monkeypatch.setattr(sys, "stdin", io.StringIO(""))
+    argv = ["simulate", "virtual_rcm", "--duration", "0.02", "--quiet", "--meshcat"]
+    assert main([*argv, "--meshcat-wait", "0"]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("Meshcat: http://localhost:") and "press Enter" not in err
+    assert main(argv[:-1] + ["--meshcat-wait", "1"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "vf-drake: error: argument --meshcat-wait: the wait for a browser, for a run with "
+        "--meshcat"
+    )

@@ -156,6 +156,8 @@ def test_a_real_sigint_or_sigterm_leaves_a_readable_log(tmp_path, signum):
             "simulate",
             "virtual_rcm",
             "--meshcat",
+            "--meshcat-wait",  # no browser comes: run at once
+            "0",
             "--duration",
             "60",
             "--log",

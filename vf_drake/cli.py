@@ -9,6 +9,7 @@ import difflib
 import json
 import signal
 import sys
+import time
 from pathlib import Path
 
 from vf_drake.errors import ScenarioError, VfDrakeError, format_choices
@@ -17,6 +18,12 @@ from vf_drake.outputs import CheckWritable
 
 #: Where the shipped scenarios live.
 DIAGRAMS_DIR = Path(__file__).resolve().parents[1] / "diagrams"
+
+#: How long ``--meshcat`` waits for a browser to connect before it runs anyway (s).
+MESHCAT_WAIT = 60.0
+
+#: How often the wait looks for a browser (s).
+MESHCAT_POLL = 0.1
 
 
 def main(argv=None) -> int:
@@ -84,7 +91,19 @@ def _parser():
         type=float,
         help="control period (s) (default: the scenario's control_period)",
     )
-    simulate.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
+    simulate.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="show the run in Meshcat, at real time: print its URL, wait for a browser to "
+        "connect, and after the run keep it up until Enter (if stdin is a terminal)",
+    )
+    simulate.add_argument(
+        "--meshcat-wait",
+        type=_non_negative_float,
+        metavar="S",
+        help=f"with --meshcat, the longest wait for a browser before running anyway (default "
+        f"{MESHCAT_WAIT:g} s; 0 runs at once)",
+    )
     simulate.add_argument(
         "--meshcat-host",
         default="localhost",
@@ -133,6 +152,16 @@ def _AddSetArgument(parser) -> None:
         "(task.approach_time=0.02, plant.pd.revolute_kp=1e4); a list is set whole, not an "
         "item of it ('task.fixtures=[{...}, ...]'); repeatable",
     )
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number ≥ 0; got {text!r}") from None
+    if not 0.0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number ≥ 0; got {text}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -188,12 +217,7 @@ def _simulate(args) -> int:
     _SetLcmUrl(scenario, args.lcm_url, to_another_process=scenario.plant.mode == "lcm")
     if args.input:
         scenario.input.source = args.input
-    meshcat = None
-    if args.meshcat or args.record:
-        from vf_drake.visualization import StartMeshcat
-
-        meshcat = StartMeshcat(args.meshcat_host)
-        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    meshcat = _StartMeshcat(args)
     try:
         result = RunScenario(
             scenario,
@@ -215,7 +239,64 @@ def _simulate(args) -> int:
         sim.task.plot(read, Kinematics(sim.model.plant), args.plot)
     if not args.quiet:
         print(FormatMetrics(result.metrics))
+    if args.meshcat:
+        KeepMeshcatUp(meshcat)
     return 0
+
+
+def _StartMeshcat(args):
+    """The Meshcat that ``--meshcat`` shows the run in (once a browser connects, or after
+    ``--meshcat-wait`` s) or ``--record`` records it with, its URL printed; None without."""
+    if args.meshcat_wait is not None and not args.meshcat:
+        raise ScenarioError(
+            "argument --meshcat-wait: the wait for a browser, for a run with --meshcat"
+        )
+    if not (args.meshcat or args.record):
+        return None
+    from vf_drake.visualization import StartMeshcat
+
+    meshcat = StartMeshcat(args.meshcat_host)
+    print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    if args.meshcat:
+        WaitForBrowser(meshcat, MESHCAT_WAIT if args.meshcat_wait is None else args.meshcat_wait)
+    return meshcat
+
+
+def WaitForBrowser(meshcat, timeout: float) -> bool:
+    """Waits up to ``timeout`` s (wall time) for a browser to connect to ``meshcat``, saying
+    so on stderr; returns whether one did (if not, the run goes on without one)."""
+    if meshcat.GetNumActiveConnections() or timeout <= 0:
+        return bool(meshcat.GetNumActiveConnections())
+    print(
+        f"Meshcat: open {meshcat.web_url()} in a browser; the run starts when it connects "
+        f"(at most {timeout:g} s from now)",
+        file=sys.stderr,
+        flush=True,
+    )
+    deadline = time.monotonic() + timeout
+    while not meshcat.GetNumActiveConnections():
+        if time.monotonic() >= deadline:
+            print(f"Meshcat: no browser connected in {timeout:g} s; running", file=sys.stderr)
+            return False
+        time.sleep(MESHCAT_POLL)
+    return True
+
+
+def KeepMeshcatUp(meshcat) -> None:
+    """After the run, when stdin is a terminal, keeps ``meshcat``'s server (and the scene a
+    browser shows) up until the user presses Enter or Ctrl-C; otherwise returns at once (a
+    batch run, a test)."""
+    if not sys.stdin.isatty():
+        return
+    print(
+        f"Meshcat: the run is over; {meshcat.web_url()} stays up until you press Enter",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        sys.stdin.readline()
+    except KeyboardInterrupt:
+        pass  # Ctrl-C closes it as Enter does: the run itself finished
 
 
 def _CheckOutputs(args) -> None:
