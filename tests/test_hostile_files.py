@@ -163,7 +163,7 @@ REFUSED_ON_LOAD = [
     (
         "rate_scale_huge",
         "robot: {rate_scale: 1.0e308}\n",
-        "field 'robot.rate_scale': must be ≤ 10",
+        "field 'robot.rate_scale': must be ≤ 1",
     ),
     ("gain_negative", "plant: {pd: {revolute_kp: -5}}\n", "field 'plant.pd.revolute_kp'"),
     ("bound_tolerance_nan", "safety: {bound_tolerance: .nan}\n", "field 'safety.bound_tolerance'"),

@@ -164,6 +164,17 @@ def test_a_rate_limit_above_the_models_own_is_refused(arm):
     )
 
 
+@pytest.mark.parametrize("scale", [1.5, 0.0])
+def test_a_rate_scale_outside_zero_to_one_is_refused(arm, scale):
+    """A rate_scale of 10 had raised every joint's rate limit tenfold above the model's."""
+    with pytest.raises(FixtureError) as info:
+        JointLimits.FromPlant(arm, rate_scale=scale)
+    assert str(info.value) == (
+        "joint limits: rate_scale must be in (0, 1], as it may only tighten the model's "
+        f"velocity limits; got {scale!r}"
+    )
+
+
 def test_joint_outside_its_range_may_only_come_back(arm, tip, tip_kinematics):
     limits = JointLimits.FromPlant(arm)
     q = Q0.copy()

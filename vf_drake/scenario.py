@@ -59,7 +59,8 @@ class RobotConfig:
         base_pose: X_WBase.
         initial_positions: Joint name → initial position (rad or m); others start at 0.
         flange_frame: The frame the tool is welded to.
-        rate_scale: Factor on the joint velocity limits (the rate limits of eq. 22.6).
+        rate_scale: Factor on the joint velocity limits (the rate limits of eq. 22.6), in
+            (0, 1]: it may only tighten them.
         rate_limits: Joint name → q̇_max (rad/s or m/s), in place of the model's own velocity
             limit (for a model without them) or below it, never above (refused on build);
             ``rate_scale`` applies to these too.
@@ -360,7 +361,8 @@ def CheckScenario(scenario: Scenario, *, origin: str = "<scenario>") -> None:
     positive(fail, "plant.resync_steps", scenario.plant.resync_steps, upper=1000.0)
     choice(fail, "plant.pacing", scenario.plant.pacing, PACINGS)
     check_trials(fail, scenario.trials, scenario.seed)
-    positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=10.0)
+    # A factor up to 1: as rate_limits, it may only tighten the model's velocity limits.
+    positive(fail, "robot.rate_scale", scenario.robot.rate_scale, upper=1.0)
     pose(fail, "robot.base_pose", scenario.robot.base_pose)
     for key, phantom in scenario.phantoms.items():
         pose(fail, f"phantoms.{key}.pose", phantom.pose)
