@@ -1,16 +1,19 @@
 """FIXTURE_LOST: the robot found beyond a fixture's capture, after it had been within it.
 
-No step the program takes lets a fixture's error leave its capture: within it the bound holds
-the error to its tolerance (or, outside, keeps it from growing). A measured error farther
-outside the tolerance than :attr:`~vf_drake.fixtures.base.Fixture.capture_distance`, on a
-fixture that was within its capture on an earlier tick of the same phase, therefore means the
-robot did not go where it was sent: a servo that cannot hold it (no gravity compensation, soft
-gains), a collision or a push. Stepping on from the reading would follow the robot off the
-fixture with every tick OK (a serial arm without gravity compensation fell 249 mm off a
-0.1 mm pivot in 1 s so); the tick holds instead, where the robot is, until the error is back
-within the capture or the user relaxes (the relax action lets the user bring the tool back, as
-for a fixture that starts beyond its capture). A fixture with ``capture_distance = inf`` is
-never lost.
+A step the program takes keeps a fixture's error within its capture, to first order: within
+it the bound holds the error to its tolerance (or, outside, keeps it from growing). A measured
+error farther outside the tolerance than
+:attr:`~vf_drake.fixtures.base.Fixture.capture_distance`, on a fixture that was within its
+capture on an earlier tick of the same phase, where the last command sent the robot within it,
+therefore means the robot did not go where it was sent: a servo that cannot hold it (no
+gravity compensation, soft gains), a collision, a push or noisy readings. (Where the command
+was beyond the capture too, the step's second-order term took it there, at a long period:
+the fixture is then one the user brings in.) Stepping on from the reading would follow the
+robot off the fixture with every tick OK (a serial arm without gravity compensation fell
+249 mm off a 0.1 mm pivot in 1 s so); the tick holds instead, where the robot is, until the
+error is back within the capture or the user relaxes (the relax action lets the user bring the
+tool back, as for a fixture that starts beyond its capture). A fixture with
+``capture_distance = inf`` is never lost.
 """
 
 import logging
@@ -22,12 +25,17 @@ from vf_drake.safety import Status, TickReport
 _log = logging.getLogger("vf_drake")
 
 
+#: The flags' values: not (yet) within the capture in this phase, within it, lost since.
+NOT_CAPTURED, CAPTURED, LOST = 0.0, 1.0, 2.0
+
+
 class CaptureWatch:
     """Which fixtures were within their capture, and the hold when one is found beyond it.
 
-    The flags live in the controller's Context (:meth:`initial_flags`): entry i is 1 while
-    fixture i (in the problem's column order) has been within its capture in the current
-    phase; the last entry is that phase (NaN before the first tick).
+    The flags live in the controller's Context (:meth:`initial_flags`): entry i is fixture
+    i's (in the problem's column order) :data:`NOT_CAPTURED`, :data:`CAPTURED` or
+    :data:`LOST` in the current phase; the last entry is that phase (NaN before the first
+    tick).
     """
 
     def __init__(self, fixtures, num_joints: int):
@@ -45,28 +53,42 @@ class CaptureWatch:
         flags[-1] = np.nan
         return flags
 
-    def Check(self, errors: np.ndarray, flags: np.ndarray, phase: int, relaxed: bool):
+    def Check(self, errors: np.ndarray, flags: np.ndarray, phase: int, relaxed: bool, sent):
         """Updates ``flags`` (in place) from this tick's ``errors`` (SI, shape (F,), NaN where
         not measured) and returns the FIXTURE_LOST :class:`TickReport`, or None.
 
-        While ``relaxed``, nothing is lost, and a fixture beyond its capture is no longer
-        counted as captured: released, it is one the user brings in.
+        ``sent()`` gives the errors (shape (F,)) where the last command sent the robot; it is
+        called only when a captured fixture is first found beyond its capture. If the command
+        was beyond it too, the step itself took the fixture out (its second-order term, at a
+        long period), not the robot: the fixture is then one the user brings in, as it is
+        after the relax action (while ``relaxed`` nothing is lost).
         """
         if flags[-1] != phase:  # a new phase (or the first tick): its fixtures start afresh
-            flags[:] = 0.0
+            flags[:] = NOT_CAPTURED
             flags[-1] = phase
         values = errors.tolist()
         lost = None
+        sent_errors = None
         for i, fixture in self._watched:
             error = values[i]
             if error != error:  # NaN: not in this phase, or not measured this tick
                 continue
             excess = fixture.violation(error)
             if excess <= fixture.capture_distance:
-                flags[i] = 1.0
-            elif relaxed:
-                flags[i] = 0.0
-            elif flags[i] and lost is None:
+                flags[i] = CAPTURED
+                continue
+            if relaxed or flags[i] == NOT_CAPTURED:
+                flags[i] = NOT_CAPTURED
+                continue
+            if flags[i] == CAPTURED:  # just left: did the robot leave, or the command?
+                if sent_errors is None:
+                    sent_errors = sent().tolist()
+                commanded = sent_errors[i]
+                followed = commanded == commanded and fixture.violation(commanded) > (
+                    fixture.capture_distance
+                )
+                flags[i] = NOT_CAPTURED if followed else LOST
+            if flags[i] == LOST and lost is None:
                 lost = (fixture, excess)
         return None if lost is None else self._Report(*lost)
 

@@ -356,7 +356,13 @@ class VirtualFixtureController(LeafSystem):
                 np.zeros(n),
             )
         captured = discrete.get_mutable_vector(self._captured_state).get_mutable_value()
-        lost = self._capture.Check(result.fixture_errors, captured, phase, relax)
+        lost = self._capture.Check(
+            result.fixture_errors,
+            captured,
+            phase,
+            relax,
+            lambda: self.problem.Errors(command[:n] + command[n:], phase=phase)[0],
+        )
         if lost is not None and report.moves:
             report = lost
         if report.moves:
