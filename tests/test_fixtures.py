@@ -299,6 +299,45 @@ def test_motion_along_free_directions_is_proportional_to_input(arm, tip, tip_kin
     assert moved[1] == pytest.approx(2 * moved[0], rel=0.01)
 
 
+def follow_input(components):
+    """A CASES-style builder of a FollowInput on ``components`` (the offset is unused)."""
+    return lambda frame, k, offset, **kw: FollowInput("hand", frame, components=components, **kw)
+
+
+#: FollowInput on each choice of components, as CASES' first four entries.
+FOLLOW_CASES = [
+    (f"follow-{c}", follow_input(c), {}, 0.0) for c in ("all", "rotation", "translation")
+]
+#: The input's parts, by the components of [ω; v] they hold.
+INPUT_PARTS = {"rotation": range(0, 3), "translation": range(3, 6)}
+
+
+def _parts_moving_the_target(fixture, k) -> set:
+    """The input parts one of whose unit components (1 rad/s, 1 m/s) moves the fixture's
+    objective target at ``k``."""
+    still = fixture.compute_rows(k, np.zeros(6), H).objective_target
+    moved = set()
+    for part, components in INPUT_PARTS.items():
+        for i in components:
+            target = fixture.compute_rows(k, np.eye(6)[i], H).objective_target
+            if not np.allclose(target, still, rtol=0.0, atol=1e-12):
+                moved.add(part)
+    return moved
+
+
+@pytest.mark.parametrize("case", CASES + FOLLOW_CASES, ids=lambda c: c[0])
+def test_a_fixture_declares_the_input_parts_its_target_follows(tip, tip_kinematics, case):
+    """followed_input(), which the problem's build-time warning reads, is what the target
+    does: no undeclared part moves it, and each declared one does in some state (beyond its
+    capture or ``bounded_nominal="follow"`` for a bounded direction)."""
+    _, build, kw, inside = case[:4]
+    moved = set()
+    for nominal in ("correct", "follow"):
+        fixture = build(tip, tip_kinematics, inside, bounded_nominal=nominal, **kw)
+        moved |= _parts_moving_the_target(fixture, tip_kinematics)
+    assert moved == set(fixture.followed_input())
+
+
 def test_a_planes_band_names_on_plane_tolerance(tip):
     """It had been reported as "tolerance", an argument StayAbovePlane does not take."""
     message = r"^fixture 'pl': on_plane_tolerance must be ≥ 0; got -1.0$"

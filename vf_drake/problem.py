@@ -9,6 +9,7 @@ A task may have several **phases** (the substeps of suturing), each with its own
 the goals that end it; a single list of fixtures is one phase.
 """
 
+import logging
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -30,6 +31,11 @@ from vf_drake.kinematics import (
 )
 from vf_drake.program import FixtureProgram
 from vf_drake.safety import SafetyLimits, Status, TickReport
+
+_log = logging.getLogger("vf_drake")
+
+#: The parts of the user's input [ω; v], in order, and how a warning names each.
+INPUT_PARTS = {"rotation": "rotation about x, y, z", "translation": "translation along x, y, z"}
 
 
 @dataclass
@@ -124,7 +130,9 @@ class VirtualFixtureProblem:
         fixtures: The fixtures of a single-phase task. Give either this or ``phases``. Their
             task frames, and the command frame, must be on bodies a joint moves (one fixed to
             the world is refused: its every tick would hold as near-singular).
-        phases: The phases of a multi-step task.
+        phases: The phases of a multi-step task. A part of the input (its rotation or its
+            translation) that no fixture's objective follows in any phase is logged as a
+            warning here, once (:attr:`unfollowed_input`): the tool would not move along it.
         joint_limits: Defaults to the plant's position and velocity limits.
         command_frame: The task frame whose spatial velocity the user's input commands (a
             :class:`~vf_drake.kinematics.TaskFrame`); defaults to the first fixture's frame.
@@ -250,6 +258,9 @@ class VirtualFixtureProblem:
             ]
             for p in self.phases
         ]
+        #: The parts of the input ("rotation", "translation") no phase's objective follows.
+        self.unfollowed_input = unfollowed_input(self._phase_fixtures)
+        _WarnIfUnfollowed(self.unfollowed_input, self.command_frame.name)
         # A goal whose measure is one of its phase's fixtures reads the error from that
         # fixture's rows instead of computing them again (suturing's align substeps).
         self._phase_goals = [
@@ -473,6 +484,53 @@ class VirtualFixtureProblem:
 
 #: The types a flag argument may have (numpy's bool too).
 _BOOLS = (bool, np.bool_)
+
+
+def unfollowed_input(phase_fixtures) -> tuple[str, ...]:
+    """The parts of the user's input that no objective row follows in any phase.
+
+    A part (``"rotation"``: ω, ``"translation"``: v, of the command frame's twist [ω; v]) is
+    followed when some fixture of some phase, on a frame rigid with the command frame,
+    declares it (:meth:`~vf_drake.fixtures.base.Fixture.followed_input`); the input along a
+    part no one follows moves no objective target, so the tool does not move along it.
+    A phase that drops a part on purpose (a hold at the end of a path, its orientation held
+    by two points) is no fault while another phase follows it: only a part dropped in every
+    phase is returned.
+
+    Args:
+        phase_fixtures: For each phase, its ``(fixture, frame name, rigid)`` triples, as
+            :class:`VirtualFixtureProblem` keeps them.
+
+    Returns:
+        The unfollowed parts, in :data:`INPUT_PARTS` order; ``()`` when every part is followed.
+    """
+    followed = {
+        part
+        for phase in phase_fixtures
+        for fixture, _, rigid in phase
+        if rigid
+        for part in fixture.followed_input()
+    }
+    return tuple(part for part in INPUT_PARTS if part not in followed)
+
+
+def _WarnIfUnfollowed(parts: Sequence[str], command_frame: str) -> None:
+    """Logs a warning naming the input's ``parts`` (from :func:`unfollowed_input`) that the
+    tool will not follow, and the FollowInput fixture on ``command_frame`` that would."""
+    if not parts:
+        return
+    named = " and ".join(INPUT_PARTS[p] for p in parts)
+    components = parts[0] if len(parts) == 1 else "all"
+    one = len(parts) == 1
+    _log.warning(
+        "the input's %s %s no fixture's objective: the tool will not follow %s; add a "
+        "FollowInput fixture on '%s' (components: %s)",
+        named,
+        "moves" if one else "move",
+        "it" if one else "them",
+        command_frame,
+        components,
+    )
 
 
 def _check_phase_type(phase) -> None:
