@@ -145,7 +145,9 @@ def test_a_scenario_fixture_that_starts_beyond_its_capture_is_warned_of(
     path.write_text(
         "task_frames: [{name: tip, frame: tool_tip}]\n"
         "task: !FixtureListTask {fixtures: [{type: StayOnPoint, name: p, frame: tip, "
-        f"relative_to: tool_tip, point: [{offset}, 0, 0]}}]}}\n"
+        f"relative_to: tool_tip, point: [{offset}, 0, 0]}}, "
+        # The rotation followed: no warning of an input part the tool does not follow.
+        "{type: FollowInput, name: turn, frame: tip, components: rotation}]}\n"
     )
     with caplog.at_level(logging.WARNING, logger="vf_drake"):
         BuildSimulation(LoadScenario(path))

@@ -70,6 +70,15 @@ def test_a_follow_input_on_the_translation_silences_it_and_the_tip_moves(
     np.testing.assert_allclose(tip_motion(problem, PUSH_DOWN), PUSH_DOWN[3:] * H, atol=1e-8)
 
 
+def test_the_parts_a_follow_input_leaves_out_are_left_on_purpose(arm, tip, caplog):
+    """A push along the translation alone (the anatomy notebook's, onto a plate): its
+    FollowInput chose the parts the hand moves, and the rotation is not warned of."""
+    with caplog.at_level(logging.WARNING, logger="vf_drake"):
+        problem = VirtualFixtureProblem(arm, [FollowInput("push", tip, components="translation")])
+    assert problem.unfollowed_input == ("rotation",)
+    assert warnings_of(caplog) == []
+
+
 def test_a_part_one_phase_holds_on_purpose_is_no_warning_while_another_follows_it(
     arm, tip, tip_kinematics, caplog
 ):

@@ -131,8 +131,10 @@ class VirtualFixtureProblem:
             task frames, and the command frame, must be on bodies a joint moves (one fixed to
             the world is refused: its every tick would hold as near-singular).
         phases: The phases of a multi-step task. A part of the input (its rotation or its
-            translation) that no fixture's objective follows in any phase is logged as a
-            warning here, once (:attr:`unfollowed_input`): the tool would not move along it.
+            translation) that no fixture's objective follows in any phase
+            (:attr:`unfollowed_input`) is logged as a warning here, once: the tool would not
+            move along it. A FollowInput says which parts the hand moves: with one, the parts
+            it leaves out are not warned of.
         joint_limits: Defaults to the plant's position and velocity limits.
         command_frame: The task frame whose spatial velocity the user's input commands (a
             :class:`~vf_drake.kinematics.TaskFrame`); defaults to the first fixture's frame.
@@ -260,7 +262,8 @@ class VirtualFixtureProblem:
         ]
         #: The parts of the input ("rotation", "translation") no phase's objective follows.
         self.unfollowed_input = unfollowed_input(self._phase_fixtures)
-        _WarnIfUnfollowed(self.unfollowed_input, self.command_frame.name)
+        if not _input_chosen(self._phase_fixtures):
+            _WarnIfUnfollowed(self.unfollowed_input, self.command_frame.name)
         # A goal whose measure is one of its phase's fixtures reads the error from that
         # fixture's rows instead of computing them again (suturing's align substeps).
         self._phase_goals = [
@@ -512,6 +515,16 @@ def unfollowed_input(phase_fixtures) -> tuple[str, ...]:
         for part in fixture.followed_input()
     }
     return tuple(part for part in INPUT_PARTS if part not in followed)
+
+
+def _input_chosen(phase_fixtures) -> bool:
+    """Whether some phase has a fixture, on a frame rigid with the command frame, whose
+    followed parts of the input are the user's choice (:attr:`Fixture.chooses_input`: a
+    FollowInput): the parts it leaves out are then left on purpose, and not warned of.
+    ``phase_fixtures`` as for :func:`unfollowed_input`."""
+    return any(
+        fixture.chooses_input for phase in phase_fixtures for fixture, _, rigid in phase if rigid
+    )
 
 
 def _WarnIfUnfollowed(parts: Sequence[str], command_frame: str) -> None:
