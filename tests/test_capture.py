@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from vf_drake import (
+    FollowInput,
     MaintainDirection,
     RotateAroundLine,
     StayAbovePlane,
@@ -175,7 +176,8 @@ def test_a_python_fixture_that_starts_beyond_its_capture_is_warned_of_at_initial
 
     far = StayOnPoint("far", tip, _offset_point(tip_kinematics, 0.01), tolerance=1e-4)
     builder = DiagramBuilder()
-    controller = builder.AddSystem(VirtualFixtureController(arm, [far], control_period=H))
+    turn = FollowInput("turn", tip, components="rotation")  # the hand turns the tool
+    controller = builder.AddSystem(VirtualFixtureController(arm, [far, turn], control_period=H))
     n = arm.num_positions()
     state = builder.AddSystem(ConstantVectorSource(np.r_[Q0, np.zeros(n)]))
     user = builder.AddSystem(ConstantVectorSource(STILL))
