@@ -494,8 +494,9 @@ def unfollowed_input(phase_fixtures) -> tuple[str, ...]:
 
     A part (``"rotation"``: ω, ``"translation"``: v, of the command frame's twist [ω; v]) is
     followed when some fixture of some phase, on a frame rigid with the command frame,
-    declares it (:meth:`~vf_drake.fixtures.base.Fixture.followed_input`); the input along a
-    part no one follows moves no objective target, so the tool does not move along it.
+    declares it (:meth:`~vf_drake.fixtures.base.Fixture.followed_input`: it follows the part,
+    or holds it on purpose); the input along a part no one declares moves no objective
+    target, so the tool does not move along it.
     A phase that drops a part on purpose (a hold at the end of a path, its orientation held
     by two points) is no fault while another phase follows it: only a part dropped in every
     phase is returned.
