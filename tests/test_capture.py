@@ -160,7 +160,7 @@ def test_a_scenario_fixture_that_starts_beyond_its_capture_is_warned_of(
         f"fixture 'p' starts {offset * 1e3 - 0.1:.4g} mm outside its "
         "tolerance, beyond its capture distance (2 mm): it will not pull the tool in on its "
         "own, only keep the error from growing while the user brings the tool in (a sign or a "
-        "unit wrong in its point, direction or normal?)"
+        "unit wrong in its target?)"
     ]
 
 
@@ -189,5 +189,5 @@ def test_a_python_fixture_that_starts_beyond_its_capture_is_warned_of_at_initial
     assert messages == [
         "fixture 'far' starts 9.9 mm outside its tolerance, beyond its capture distance (2 mm): "
         "it will not pull the tool in on its own, only keep the error from growing while the "
-        "user brings the tool in (a sign or a unit wrong in its point, direction or normal?)"
+        "user brings the tool in (a sign or a unit wrong in its target?)"
     ]

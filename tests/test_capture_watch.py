@@ -95,3 +95,13 @@ def test_a_command_that_left_the_capture_itself_is_no_robot_fault(watch_and_flag
     assert _check(watch, flags, BEYOND, sent=sent_beyond) is None
     assert _check(watch, flags, 2 * BEYOND, sent=sent_beyond) is None
     assert asked == [True]  # asked once, when the fixture first left
+
+
+def test_a_tick_without_a_phase_keeps_the_flags(watch_and_flags):
+    """A sequencer's non-finite phase (−1: the tick holds) had reset every flag, releasing a
+    lost fixture as one the user brings in."""
+    watch, flags = watch_and_flags
+    _check(watch, flags, INSIDE)
+    assert _check(watch, flags, BEYOND) is not None
+    assert _check(watch, flags, BEYOND, phase=-1) is None
+    assert _check(watch, flags, BEYOND) is not None  # still lost

@@ -494,3 +494,16 @@ def test_an_approach_time_is_for_interval_bounds_and_not_negative():
     assert floor.approach_limits(0.0, math.inf, 1e-3, 1e-3) == pytest.approx((0.9e-3, math.inf))
     assert floor.approach_limits(0.0, math.inf, -1e-3, 1e-3) == (0.0, math.inf)  # outside
     assert floor.approach_limits(0.0, math.inf, 1e-3, 0.02) == (0.0, math.inf)  # h ≥ τ
+
+
+@pytest.mark.parametrize("case", CASES + FOLLOW_CASES, ids=lambda c: c[0])
+@pytest.mark.parametrize("capture", [0.0, 1e-3, math.inf])
+def test_the_capture_interval_is_the_errors_within_the_capture(tip, tip_kinematics, case, capture):
+    """capture_interval(), the controller's one-comparison test, agrees with violation()."""
+    _, build, kw, inside = case[:4]
+    fixture = build(tip, tip_kinematics, inside, capture_distance=capture, **kw)
+    lo, hi = fixture.capture_interval()
+    reach = fixture.tolerance + (capture if math.isfinite(capture) else 1.0)
+    for error in np.linspace(-3 * reach, 3 * reach, 60):  # never exactly on a boundary
+        within = fixture.violation(error) <= fixture.capture_distance
+        assert (lo <= error <= hi) == within, error

@@ -68,6 +68,16 @@ def test_rows_match_finite_differences_against_a_box(wall_scene):
         check_rows_against_finite_differences(walls, tick, q)
 
 
+def test_the_capture_interval_is_the_clearances_within_the_capture(wall_scene):
+    """A clearance's error is one-sided (≤ 0 inside d_min): capture_interval() agrees with
+    violation() — the controller's FIXTURE_LOST test is one comparison a tick."""
+    _, plant, _ = wall_scene
+    walls = KeepClear("walls", plant, ["tool"], ["wall"], min_distance=5e-4)
+    lo, hi = walls.capture_interval()
+    for error in np.linspace(-5e-3, 5e-3, 60):
+        assert (lo <= error <= hi) == (walls.violation(error) <= walls.capture_distance)
+
+
 def test_rows_match_finite_differences_against_the_sinus_walls(sinus_scene):
     """The shaft deep in the passage, near its convex wall pieces (several rows at once)."""
     _, plant, tick = sinus_scene

@@ -217,15 +217,15 @@ def test_a_joint_read_out_of_range_is_never_commanded_there(rig, drift):
     assert rig.status() == (Status.STATE_OUT_OF_RANGE if drift else Status.STATE_JUMP)
     commands = np.array(rig.commands[sent:])
     assert np.all(commands <= limits.upper + margin) and np.all(commands >= limits.lower - margin)
-    rig.run(until + 0.1)  # the reading is right again: after the glitch the robot moves on
-    if not drift:
-        assert rig.status() == Status.OK
-        return
-    # Stepping from the creeping reading took the tip off the line: past the line's capture
-    # (2 mm), 10 ms in, the tick held where the reading was (FIXTURE_LOST), and holds there;
-    # before, the commands had followed the creep 0.29 m along j2, to its range's margin.
-    assert rig.status() == Status.FIXTURE_LOST, rig.message()
-    assert np.ptp(commands[:, 1]) < 3e-3  # m
+    rig.run(until + 0.1)  # the reading is right again: the robot moves on
+    assert rig.status() == Status.OK, rig.message()
+    if drift:
+        # Stepping from the creeping reading took the tip off the line: past the line's
+        # capture (2 mm), the tick held where the robot had been sent, on the line
+        # (FIXTURE_LOST); before, the commands had followed the creep 0.29 m along j2.
+        reports = [r["reason"] for r in rig.controller.first_reports(rig.context)]
+        assert "fixture_lost" in reports
+        assert np.ptp(commands[:, 1]) < 3e-3  # m
 
 
 def rig_state(rig, t) -> bytes:

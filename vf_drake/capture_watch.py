@@ -10,10 +10,11 @@ gravity compensation, soft gains), a collision, a push or noisy readings. (Where
 was beyond the capture too, the step's second-order term took it there, at a long period:
 the fixture is then one the user brings in.) Stepping on from the reading would follow the
 robot off the fixture with every tick OK (a serial arm without gravity compensation fell
-249 mm off a 0.1 mm pivot in 1 s so); the tick holds instead, where the robot is, until the
-error is back within the capture or the user relaxes (the relax action lets the user bring the
-tool back, as for a fixture that starts beyond its capture). A fixture with
-``capture_distance = inf`` is never lost.
+249 mm off a 0.1 mm pivot in 1 s so); the tick holds instead, where the last command sent the
+robot (within the capture), until the robot is back within it — a push that ends, or a servo
+that catches up, clears the hold — or the user relaxes (the controller's ``relax`` input: the
+user then brings the tool back, as for a fixture that starts beyond its capture). A fixture
+with ``capture_distance = inf`` is never lost.
 """
 
 import logging
@@ -39,10 +40,13 @@ class CaptureWatch:
     """
 
     def __init__(self, fixtures, num_joints: int):
-        """``fixtures``: the problem's fixtures, in the order of its ``fixture_errors``."""
+        """``fixtures``: the problem's fixtures, in the order of its ``fixture_errors``; their
+        tolerances and capture distances as built."""
         # Fixtures with no error of their own (an objective term, a speed cap) are never lost.
         self._watched = [
-            (i, f) for i, f in enumerate(fixtures) if f.has_error and f.capture_distance < np.inf
+            (i, f, *f.capture_interval())
+            for i, f in enumerate(fixtures)
+            if f.has_error and f.capture_distance < np.inf
         ]
         self._size = len(fixtures) + 1
         self._hold_step = np.zeros(num_joints)
@@ -61,35 +65,40 @@ class CaptureWatch:
         called only when a captured fixture is first found beyond its capture. If the command
         was beyond it too, the step itself took the fixture out (its second-order term, at a
         long period), not the robot: the fixture is then one the user brings in, as it is
-        after the relax action (while ``relaxed`` nothing is lost).
+        after the relax action (while ``relaxed`` nothing is lost). A phase < 0 (one the
+        sequencer does not have: the tick holds anyway) leaves the flags as they are.
         """
+        if phase < 0:
+            return None
         if flags[-1] != phase:  # a new phase (or the first tick): its fixtures start afresh
             flags[:] = NOT_CAPTURED
             flags[-1] = phase
         values = errors.tolist()
+        marks = flags.tolist()
         lost = None
         sent_errors = None
-        for i, fixture in self._watched:
+        for i, fixture, lo, hi in self._watched:
             error = values[i]
+            if lo <= error <= hi:  # within the capture: the common case, one comparison
+                if marks[i] != CAPTURED:
+                    flags[i] = CAPTURED
+                continue
             if error != error:  # NaN: not in this phase, or not measured this tick
                 continue
-            excess = fixture.violation(error)
-            if excess <= fixture.capture_distance:
-                flags[i] = CAPTURED
-                continue
-            if relaxed or flags[i] == NOT_CAPTURED:
+            mark = marks[i]
+            if relaxed or mark == NOT_CAPTURED:
                 flags[i] = NOT_CAPTURED
                 continue
-            if flags[i] == CAPTURED:  # just left: did the robot leave, or the command?
+            if mark == CAPTURED:  # just left: did the robot leave, or the command?
                 if sent_errors is None:
                     sent_errors = sent().tolist()
                 commanded = sent_errors[i]
-                followed = commanded == commanded and fixture.violation(commanded) > (
-                    fixture.capture_distance
-                )
-                flags[i] = NOT_CAPTURED if followed else LOST
-            if flags[i] == LOST and lost is None:
-                lost = (fixture, excess)
+                # NaN (not measured there) counts as within: the robot is the one found out.
+                command_left = commanded == commanded and not lo <= commanded <= hi
+                mark = NOT_CAPTURED if command_left else LOST
+                flags[i] = mark
+            if mark == LOST and lost is None:
+                lost = (fixture, fixture.violation(error))
         return None if lost is None else self._Report(*lost)
 
     def WarnBeyondCapture(self, errors: np.ndarray) -> None:
@@ -97,21 +106,23 @@ class CaptureWatch:
         (F,)), lies beyond its capture distance: it will not pull the tool in (most often a
         sign or a unit wrong in its target)."""
         values = errors.tolist()
-        for i, fixture in self._watched:
-            excess = fixture.violation(values[i]) if values[i] == values[i] else 0.0
-            if excess > fixture.capture_distance:
-                scale, unit = fixture.error_unit
-                _log.warning(
-                    "fixture '%s' starts %.4g %s outside its tolerance, beyond its capture "
-                    "distance (%.4g %s): it will not pull the tool in on its own, only keep "
-                    "the error from growing while the user brings the tool in (a sign or a "
-                    "unit wrong in its point, direction or normal?)",
-                    fixture.name,
-                    excess * scale,
-                    unit,
-                    fixture.capture_distance * scale,
-                    unit,
-                )
+        for i, fixture, lo, hi in self._watched:
+            error = values[i]
+            if lo <= error <= hi or error != error:
+                continue
+            excess = fixture.violation(error)
+            scale, unit = fixture.error_unit
+            _log.warning(
+                "fixture '%s' starts %.4g %s outside its tolerance, beyond its capture "
+                "distance (%.4g %s): it will not pull the tool in on its own, only keep "
+                "the error from growing while the user brings the tool in (a sign or a "
+                "unit wrong in its target?)",
+                fixture.name,
+                excess * scale,
+                unit,
+                fixture.capture_distance * scale,
+                unit,
+            )
 
     def _Report(self, fixture, excess: float) -> TickReport:
         scale, unit = fixture.error_unit
@@ -120,7 +131,8 @@ class CaptureWatch:
             f"(tolerance {fixture.tolerance * scale:.4g} {unit}), beyond its capture distance "
             f"({fixture.capture_distance * scale:.4g} {unit}), after it had been within it: it "
             "did not follow the command (a servo without gravity compensation or too soft, a "
-            "collision, a push, noisy readings); holding where it is until it is back within "
-            "the capture, or the user relaxes"
+            "collision, a push, noisy readings); holding where it was sent, within it, until "
+            "the robot is back within the capture (or the user relaxes, where the input has a "
+            "relax action)"
         )
         return TickReport(Status.FIXTURE_LOST, (fixture.name,), message, self._hold_step)

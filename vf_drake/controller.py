@@ -112,8 +112,10 @@ class VirtualFixtureController(LeafSystem):
 
     A tick that would move holds instead (``FIXTURE_LOST``, :mod:`vf_drake.capture_watch`)
     while a fixture's error at the step's start lies beyond its capture distance after it was
-    within it in this phase: no step leaves the capture, so the robot did not follow (a servo
-    that cannot hold it, a push), and stepping on from there would follow it off the fixture.
+    within it in this phase, where the last command had it within: a step keeps it within (to
+    first order), so the robot did not follow (a servo that cannot hold it, a push), and
+    stepping on from there would follow it off the fixture. The hold is where the robot was
+    last sent, so a robot that comes back (a push ends, the servo catches up) moves on.
 
     Where each step starts (``step_from``): the paper's controller solves at the measured q and
     commands q + Δq, which is exact for a robot that reaches each command within the period (a
@@ -121,11 +123,12 @@ class VirtualFixtureController(LeafSystem):
     command it answers (transport, the driver's cycle, the servo's lag); stepping from that
     stale q, the tool moves at about 1/L of the speed asked. With ``"command"`` each step starts
     where the last command sent the robot and is solved there, so the fixtures hold along the
-    commanded motion and the robot follows it at full speed; a joint whose reading is more than
-    ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind) starts that
-    far from the reading instead, so the command runs at most that far ahead of the robot and
-    is never snapped back to it (snapped back, a robot 20 ms behind had been sent reversals of
-    4.7 steps in one tick). A non-finite or jumping reading holds either way.
+    commanded motion and the robot follows it at full speed; where a joint's reading is more
+    than ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind), the
+    step starts on the way from the reading to it, as far along as every joint allows, so the
+    command runs at most that far ahead of the robot, on the robot's way, and is never snapped
+    back to it (snapped back, a robot 20 ms behind had been sent reversals of 4.7 steps in one
+    tick). A non-finite or jumping reading holds either way.
     ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode (a
     run's metrics score the robot's instead: :func:`~vf_drake.simulation.RobotFixtureErrors`).
 
@@ -283,7 +286,7 @@ class VirtualFixtureController(LeafSystem):
         # (published before the first tick) is the robot's and not a placeholder.
         self.problem.Reset()
         errors, goals = self.problem.Errors(q, phase=self._phase(context))
-        if not self._warned_of_capture:  # once, not on every trial's initialization
+        if not self._warned_of_capture:  # once per controller, not per re-initialization
             self._warned_of_capture = True
             self._capture.WarnBeyondCapture(errors)
         state.get_mutable_discrete_state(self._errors_state).set_value(errors)
@@ -323,8 +326,7 @@ class VirtualFixtureController(LeafSystem):
             # from the reading: ahead of a robot that lags or is blocked by no more than that,
             # and never snapped back to it (a reversal of several steps in one tick). NaN stays
             # NaN: the problem holds.
-            sent = command[:n] + command[n:]
-            start_q = np.minimum(np.maximum(sent, q - self._resync), q + self._resync)
+            start_q = _Toward(q, command[:n] + command[n:], self._resync)
         result = self.problem.Solve(
             start_q,
             user,
@@ -374,9 +376,12 @@ class VirtualFixtureController(LeafSystem):
                 # Latch the hold where the step would start: the robot (or, stepping from the
                 # command, where it was sent); where it was sent if q is unreadable, a spike or
                 # out of the joints' range (a command there would send the robot there).
+                # A fixture lost is held where it was sent, within it: a servo that can
+                # bring the robot back (a push that ends) then clears the hold.
                 readable = (
                     jump is None
                     and report.status is not Status.STATE_OUT_OF_RANGE
+                    and report.status is not Status.FIXTURE_LOST
                     and np.all(np.isfinite(q))
                 )
                 command[:n] = start_q if readable else command[:n] + command[n:]
@@ -539,3 +544,13 @@ def _flag(port, context, *, default: bool) -> bool:
         return default
     value = float(port.Eval(context)[0])
     return math.isfinite(value) and value >= 0.5
+
+
+def _Toward(q: np.ndarray, sent: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """``sent`` (rad, m; shape (n,)), or, if some joint lies farther than its ``reach`` from
+    the reading ``q``, the point on the way from ``q`` to ``sent`` as far along as every joint
+    allows: the robot's own way there. (Clamped joint by joint, a lagging arm's step had
+    started at a mix of the two, off a fixture both were on.) NaN in ``q`` gives NaN."""
+    lead = sent - q
+    worst = float(np.max(np.abs(lead) / reach))
+    return sent if worst <= 1.0 else q + lead / worst
