@@ -170,6 +170,8 @@ class LcmCommandServo(LeafSystem):
         finite) by its reason; the subscriber's default (no command yet) is none."""
         if not message.num_joints and not message.joint_name:
             return
+        if message.utime == book[_REFUSED_UTIME]:  # counted when first read: no new fault
+            return
         fault = MessageFault(message, self.joint_names)
         if q is not None:
             reason = "not finite"
