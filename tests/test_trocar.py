@@ -140,16 +140,21 @@ def test_the_port_holds_while_the_tip_is_steered_on_the_dynamic_arm(representati
         assert figure.stat().st_size > 20_000
 
 
+def _SoftServoFromTheCommand(*, kp: float, kd: float, duration: float):
+    """The trocar task on the dynamic arm with servo gains kp, kd, stepping from the command."""
+    scenario = LoadScenario(
+        "diagrams/trocar.yaml",
+        duration=duration,
+        settings=[f"plant.pd={{revolute_kp: {kp}, revolute_kd: {kd}}}", "plant.step_from=command"],
+    )
+    return RunScenario(scenario, trials=1, progress=False)
+
+
 def test_stepping_from_the_command_the_fixture_metrics_score_the_robot_not_the_command():
     """A soft servo lags its commands off the port. Stepping from the command, the logged
     errors are the command's (on the port); the fixture metrics and ``beyond_tolerance``
     had read those — "nothing beyond", with the robot's port 0.77 mm out of its 0.1 mm."""
-    scenario = LoadScenario(
-        "diagrams/trocar.yaml",
-        duration=0.8,
-        settings=["plant.pd={revolute_kp: 2.0e3, revolute_kd: 100}", "plant.step_from=command"],
-    )
-    result = RunScenario(scenario, trials=1, progress=False)
+    result = _SoftServoFromTheCommand(kp=2.0e3, kd=100.0, duration=0.8)
     m = result.metrics
     log = result.logs[0]
     assert log.meta["fixtures"][0] == "port"
@@ -158,6 +163,22 @@ def test_stepping_from_the_command_the_fixture_metrics_score_the_robot_not_the_c
     assert logged < 0.1 < robot
     assert m["errors"]["fixture.port"]["max"] == pytest.approx(robot, rel=1e-6)
     assert m["beyond_tolerance"]["port"]["max"] == pytest.approx(robot - 0.1, rel=1e-6)
+
+
+def test_stepping_from_the_command_a_servo_that_lags_off_the_port_holds():
+    """A servo so soft that the arm lags off the port beyond its 2 mm capture, but within
+    ``resync_steps`` of its commands: the step starts at the command, which is on the port.
+    Seen from there, nothing was lost (the port 2.26 mm beyond its tolerance, every tick OK);
+    the watch now reads the robot's own errors too, and holds within a check of leaving."""
+    result = _SoftServoFromTheCommand(kp=2.0e2, kd=20.0, duration=0.4)
+    m = result.metrics
+    log = result.logs[0]
+    # m: the step's start stays at about the port's 0.1 mm tolerance.
+    assert np.nanmax(np.abs(log.fixture_errors[:, 0])) < 1.5e-4
+    assert list(m["status_counts"]) == ["fixture_lost"], m["status_counts"]
+    assert "outside fixture 'port'" in m["first_reports"]["fixture_lost"]["message"]
+    # mm: within the capture (2 mm beyond the 0.1 mm tolerance) but for one check's lag.
+    assert 2.1 < m["errors"]["port_error"]["max"] < 2.5
 
 
 def test_stepping_from_the_command_ahead_of_a_robot_20_ms_behind_keeps_it_on_the_port():

@@ -57,6 +57,10 @@ class CaptureWatch:
         flags[-1] = np.nan
         return flags
 
+    def AnyLost(self, flags: np.ndarray) -> bool:
+        """Whether a fixture of ``flags`` (as :meth:`Check` keeps them) is lost."""
+        return LOST in flags.tolist()[:-1]
+
     def Check(self, errors: np.ndarray, flags: np.ndarray, phase: int, relaxed: bool, sent):
         """Updates ``flags`` (in place) from this tick's ``errors`` (SI, shape (F,), NaN where
         not measured) and returns the FIXTURE_LOST :class:`TickReport`, or None.

@@ -30,6 +30,13 @@ STEP_FROM = ("measured", "command")
 # clock, the wall time minus the diagram time at the first tick (NaN: none yet).
 _LATCH, _LAST_TICK, _SCHEDULE = 0, 1, 2
 
+#: Stepping from the command, how often (s) the capture watch also reads the robot's own
+#: errors (a pass of the kinematics, about 40 µs; every tick while a fixture is lost): within
+#: ``resync_steps`` of the command the step's start is the command, and a robot that lags
+#: there off a fixture is not seen from it. The lag is bounded by that reach, so a check every
+#: few ticks finds it as surely as one every tick.
+READING_WATCH_PERIOD = 0.01
+
 
 class VirtualFixtureController(LeafSystem):
     """Each control period, solves the fixture problem and commands q + Δq, or holds still.
@@ -116,6 +123,9 @@ class VirtualFixtureController(LeafSystem):
     first order), so the robot did not follow (a servo that cannot hold it, a push), and
     stepping on from there would follow it off the fixture. The hold is where the robot was
     last sent, so a robot that comes back (a push ends, the servo catches up) moves on.
+    Stepping from the command (below), the step's start is the command and not the robot: the
+    watch then also checks the reading's own errors, every :data:`READING_WATCH_PERIOD` s and
+    every tick while a fixture is lost, so a servo that lags off a fixture holds too.
 
     Where each step starts (``step_from``): the paper's controller solves at the measured q and
     commands q + Δq, which is exact for a robot that reaches each command within the period (a
@@ -234,6 +244,7 @@ class VirtualFixtureController(LeafSystem):
         self._resync = resync_steps * limits.rate * self.control_period  # (n,), rad or m
         # Which fixtures have been within their capture in the current phase (FIXTURE_LOST).
         self._capture = CaptureWatch(self.problem.fixtures, n)
+        self._watch_every = max(1, round(READING_WATCH_PERIOD / self.control_period))
         self._captured_state = self.DeclareDiscreteState(self._capture.initial_flags())
         self._warned_of_capture = False
         self._report_state = self.DeclareAbstractState(
@@ -358,8 +369,14 @@ class VirtualFixtureController(LeafSystem):
                 np.zeros(n),
             )
         captured = discrete.get_mutable_vector(self._captured_state).get_mutable_value()
+        watched = result.fixture_errors
+        if start_q is not q and (
+            round(now / self.control_period) % self._watch_every == 0
+            or self._capture.AnyLost(captured)
+        ):
+            watched = self.problem.Errors(q, phase=phase)[0]  # the robot's, not the command's
         lost = self._capture.Check(
-            result.fixture_errors,
+            watched,
             captured,
             phase,
             relax,
