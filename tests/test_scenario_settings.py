@@ -60,7 +60,7 @@ def test_values_are_yaml_typed_as_in_a_file(setting, read, expected):
     [
         ("duration", "write FIELD=VALUE"),
         ("=3", "write FIELD=VALUE"),
-        ("task.fixtures.0.tolerance=1", "FIELD names an item of the list 'task.fixtures'"),
+        ("task.fixtures.0.tolerance=1", "FIELD names an item of 'task.fixtures', which is not"),
         ("duration=abc", "field 'duration': expected a number; got 'abc'"),
         ("task.aproach_time=1", "field 'task.aproach_time': unknown field of SinusPathTask"),
         ("bogus=1", "field 'bogus': unknown field of Scenario; valid choices: 'name',"),
@@ -79,30 +79,61 @@ def test_a_bad_setting_is_a_one_line_error_naming_it(setting, message):
 
 GENERAL = (
     "write FIELD=VALUE with FIELD a dotted field name (e.g. duration=2 or "
-    "task.approach_time=0.01); a list is set whole (e.g. --set 'task.fixtures=[{...}, ...]')"
+    "task.approach_time=0.01); a list is set whole (e.g. --set 'FIELD=[..., ...]')"
 )
+SUTURING_MANUAL = DIAGRAMS_DIR / "suturing_manual.yaml"
+
+
+def _Loaded(path):
+    """The scenario at ``path``; ``free_task`` is the test suite's own with a fixture list."""
+    if path == "free_task":
+        from free_task import free_scenario
+
+        return free_scenario()
+    return LoadScenario(path)
 
 
 @pytest.mark.parametrize(
-    "setting, message",
+    "path, setting, message",
     [
-        ("duration", GENERAL),
+        (SINUS, "duration", GENERAL),
         (
+            "free_task",
             "task.fixtures[0].tolerance_deg=1",
             "FIELD names an item of the list 'task.fixtures', and a list is set whole: write "
             "all its items (e.g. --set 'task.fixtures=[{...}, {...}]')",
         ),
+        # A list of numbers is written with its own (the example had been [{...}, ...]).
         (
-            "phantoms.sinus.points.2=1",
-            "FIELD names an item of the list 'phantoms.sinus.points', and a list is set whole: "
-            "write all its items (e.g. --set 'phantoms.sinus.points=[{...}, {...}]')",
+            SINUS,
+            "surgeon.tremor_band_hz[1]=14",
+            "FIELD names an item of the list 'surgeon.tremor_band_hz', and a list is set "
+            "whole: write all its items (e.g. --set 'surgeon.tremor_band_hz=[8, 12]')",
+        ),
+        (
+            SINUS,
+            "task.wall_bodies.0=wall",
+            "FIELD names an item of the list 'task.wall_bodies', and a list is set whole: "
+            "write all its items (e.g. --set 'task.wall_bodies=[sinus_passage]')",
+        ),
+        # A task without the field, and a mapping, are named as such, not as lists.
+        (
+            SINUS,
+            "task.fixtures[0].tolerance_deg=1",
+            "FIELD names an item of 'task.fixtures', which is not a list of this scenario",
+        ),
+        (
+            SUTURING_MANUAL,
+            "robot.initial_positions[0]=1",
+            "'robot.initial_positions' is a mapping, not a list: set one entry (e.g. --set "
+            "'robot.initial_positions.",
         ),
     ],
 )
-def test_a_list_item_setting_says_a_list_is_set_whole_and_how(setting, message):
+def test_a_list_item_setting_says_a_list_is_set_whole_and_how(path, setting, message):
     with pytest.raises(ScenarioError) as e:
-        ApplySetting(LoadScenario(SINUS), setting)
-    assert str(e.value) == f"--set {setting!r}: {message}"
+        ApplySetting(_Loaded(path), setting)
+    assert str(e.value).startswith(f"--set {setting!r}: {message}")
 
 
 def test_the_set_help_says_a_list_is_set_whole(capsys):

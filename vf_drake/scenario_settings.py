@@ -42,25 +42,58 @@ def ApplySetting(scenario, setting: str):
     name, equals, value = setting.partition("=")
     name = name.strip()
     if not equals or not _FIELD.match(name):
-        raise ScenarioError(f"--set {setting!r}: {_Malformed(name)}")
+        raise ScenarioError(f"--set {setting!r}: {_Malformed(name, scenario)}")
     value = value.strip() or "null"
     CheckYamlValue(value, where=f"--set {setting!r}: the value")
     text = _Nested(scenario, name.split("."), value)
     return load_typed(text, Scenario, where=f"--set {setting!r}", defaults=scenario)
 
 
-def _Malformed(name: str) -> str:
-    """What to write instead of a malformed setting of the field ``name``."""
+def _Malformed(name: str, scenario) -> str:
+    """What to write instead of a malformed setting of the field ``name`` of ``scenario``."""
     item = _LIST_ITEM.match(name)
-    if item:
+    if not item:
         return (
-            f"FIELD names an item of the list '{item[1]}', and a list is set whole: write "
-            f"all its items (e.g. --set '{item[1]}=[{{...}}, {{...}}]')"
+            "write FIELD=VALUE with FIELD a dotted field name (e.g. duration=2 or "
+            "task.approach_time=0.01); a list is set whole (e.g. --set 'FIELD=[..., ...]')"
         )
+    field = item[1]
+    value = _Field(scenario, field.split("."))
+    if isinstance(value, dict):
+        key = next(iter(value), "NAME")
+        return (
+            f"'{field}' is a mapping, not a list: set one entry (e.g. --set '{field}.{key}=...')"
+        )
+    if not isinstance(value, (list, tuple)):
+        return f"FIELD names an item of '{field}', which is not a list of this scenario"
     return (
-        "write FIELD=VALUE with FIELD a dotted field name (e.g. duration=2 or "
-        "task.approach_time=0.01); a list is set whole (e.g. --set 'task.fixtures=[{...}, ...]')"
+        f"FIELD names an item of the list '{field}', and a list is set whole: write "
+        f"all its items (e.g. --set '{field}={_ListExample(value)}')"
     )
+
+
+def _Field(node, parts: list[str]):
+    """The value of the dotted field ``parts`` under ``node`` (dataclass fields and mapping
+    keys), or None where there is no such field."""
+    for part in parts:
+        if dataclasses.is_dataclass(node):
+            node = getattr(node, part, None)
+        elif isinstance(node, dict):
+            node = node.get(part)
+        else:
+            return None
+    return node
+
+
+def _ListExample(items) -> str:
+    """How a list like ``items`` is written whole: its own numbers, or the shape of its items."""
+    if items and all(isinstance(v, (int, float)) for v in items):
+        return "[" + ", ".join(f"{v:g}" for v in items) + "]"
+    if items and all(isinstance(v, str) for v in items):
+        return "[" + ", ".join(items) + "]"
+    if items and all(isinstance(v, (list, tuple)) for v in items):
+        return "[[...], [...]]"
+    return "[{...}, {...}]"
 
 
 def _Nested(scenario, parts: list[str], value: str) -> str:
