@@ -1,8 +1,9 @@
 """The free-following task (the tool follows the input under no fixture) and a started run."""
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
+
+from vf_drake.simulation import StartContext
 
 from scenario_tasks import STEADY_HAND_TOOL_TIP, checked_scenario
 
@@ -32,11 +33,7 @@ def free_scenario():
 
 def start(sim, scenario, seed=0):
     """A Simulator of a built simulation, initialised as RunScenario does."""
-    context = sim.diagram.CreateDefaultContext()
-    sim.diagram.SetRandomContext(context, RandomGenerator(seed))
-    controller_context = sim.controller.GetMyMutableContextFromRoot(context)
-    sim.controller.SetInitialCommand(controller_context, sim.model.q0)
-    simulator = Simulator(sim.diagram, context)
+    simulator = Simulator(sim.diagram, StartContext(sim, seed))
     simulator.Initialize()
     return simulator
 

@@ -40,17 +40,14 @@ def test_chromium_shows_the_robot_in_meshcat(tmp_path):
     from pydrake.systems.analysis import Simulator
 
     from vf_drake.diagram import BuildSimulation
+    from vf_drake.simulation import StartContext
     from vf_drake.visualization import StartMeshcat
 
     scenario = LoadScenario(ScenarioPath("virtual_rcm"))
     meshcat = StartMeshcat()
     assert meshcat.web_url().startswith("http://localhost:")
     sim = BuildSimulation(scenario, meshcat=meshcat)
-    context = sim.diagram.CreateDefaultContext()
-    sim.controller.SetInitialCommand(
-        sim.controller.GetMyMutableContextFromRoot(context), sim.model.q0
-    )
-    Simulator(sim.diagram, context).AdvanceTo(0.05)
+    Simulator(sim.diagram, StartContext(sim, seed=0)).AdvanceTo(0.05)
 
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch_persistent_context(

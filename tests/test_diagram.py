@@ -121,7 +121,8 @@ def test_the_active_phase_is_named_in_meshcat():
 
     meshcat = Meshcat()
     RunScenario(_scenario("suturing", duration=0.05), meshcat=meshcat, progress=False)
-    assert meshcat.GetButtonNames() == ["phase 1/5: align_tip"]
+    # Beside the force sensor's relax button (vf_drake/inputs/relax_button.py).
+    assert meshcat.GetButtonNames() == ["Relax constraints", "phase 1/5: align_tip"]
 
 
 @pytest.mark.parametrize("self_contact", [False, True])

@@ -9,13 +9,13 @@ run is the first one's, to the bit.
 
 import numpy as np
 import pytest
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
 from vf_drake import FollowInput, StayOnPoint, VirtualFixtureProblem
 from vf_drake.cli import DIAGRAMS_DIR
 from vf_drake.diagram import BuildSimulation
 from vf_drake.scenario import LoadScenario
+from vf_drake.simulation import StartContext
 
 from mixed_arm import Q0
 
@@ -29,17 +29,11 @@ def _Simulate(sim, seed: int, simulator=None):
     """Simulates ``sim``'s Diagram for :data:`DURATION` as a trial does (seeded, the robot and
     its command at q0) and returns (the logged signals by name, the Simulator). A new context
     and Simulator; or, given ``simulator``, its context reset to the Diagram's default."""
-    diagram = sim.diagram
     if simulator is None:
-        simulator = Simulator(diagram, diagram.CreateDefaultContext())
-    context = simulator.get_mutable_context()
-    context.SetTimeStateAndParametersFrom(diagram.CreateDefaultContext())
-    sim.logger.FindMutableLog(context).Clear()  # Drake's log is a cache entry: not reset
-    diagram.SetRandomContext(context, RandomGenerator(seed))
-    q0 = sim.model.q0
-    if sim.sim_plant is not None:
-        sim.sim_plant.SetPositions(sim.sim_plant.GetMyMutableContextFromRoot(context), q0)
-    sim.controller.SetInitialCommand(sim.controller.GetMyMutableContextFromRoot(context), q0)
+        simulator = Simulator(sim.diagram, StartContext(sim, seed))
+    else:
+        StartContext(sim, seed, simulator.get_mutable_context())
+    context = simulator.get_context()
     simulator.Initialize()
     simulator.AdvanceTo(DURATION)
     data = sim.logger.FindLog(context).data().T

@@ -327,15 +327,33 @@ def StoppedBecause(error, plant_mode: str, t: float) -> str:
     return f"stopped at t = {t:.6g} s: {reason}{hint}"
 
 
-def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> TrialLog:
-    diagram = sim.diagram
-    context = diagram.CreateDefaultContext()
-    diagram.SetRandomContext(context, RandomGenerator(seed))
+def StartContext(sim, seed: int, context=None):
+    """A context of ``sim``'s Diagram (a :class:`~vf_drake.diagram.Simulation`) as a trial
+    starts: its random sources seeded by ``seed``, the simulated robot (if any) and the
+    controller's first command at the scenario's initial positions. For a Simulator of your
+    own around ``sim.diagram``; initialize it before the first step.
+
+    Given ``context`` (one of that Diagram's, already simulated), that one is reset in place
+    and returned: its time, state and parameters to the Diagram's defaults, and the logger's
+    log cleared (Drake keeps it apart from the state).
+    """
+    default = sim.diagram.CreateDefaultContext()
+    if context is None:
+        context = default
+    else:
+        context.SetTimeStateAndParametersFrom(default)
+        sim.logger.FindMutableLog(context).Clear()
+    sim.diagram.SetRandomContext(context, RandomGenerator(seed))
     q0 = sim.model.q0
     if sim.sim_plant is not None:
         sim.sim_plant.SetPositions(sim.sim_plant.GetMyMutableContextFromRoot(context), q0)
     sim.controller.SetInitialCommand(sim.controller.GetMyMutableContextFromRoot(context), q0)
-    simulator = Simulator(diagram, context)
+    return context
+
+
+def _RunTrial(sim, scenario, seed, bar, meshcat, record, realtime_rate) -> TrialLog:
+    context = StartContext(sim, seed)
+    simulator = Simulator(sim.diagram, context)
     if sim.hardware is not None and scenario.plant.pacing == "spin":
         simulator = SpinPacer(simulator, scenario.control_period, realtime_rate)
     else:

@@ -13,10 +13,15 @@ force      pushes on the instrumented handle (``surgeon_hand`` → F/T ``input``
            the ``DrakeLcm`` is the ``input`` system's ``lcm`` attribute)
 joystick   holds the stick (``surgeon_hand`` → ``input``), or a person moves the gamepad
            in Meshcat (``driven_by: gamepad``); the joystick also drives ``relax``
+           (its button, or the gamepad's)
 master     moves a motion-scaled master (``surgeon_hand`` → ``master_device`` → ``input``),
            or a real master publishes its pose on LCM (``master_lcm``, ``source: lcm``;
            the ``DrakeLcm`` to publish on is the ``input`` system's ``lcm`` attribute)
 =========  ================================================================================
+
+With Meshcat, a source without a relax action of its own gets a "Relax constraints" button
+(``relax_button``, :class:`~vf_drake.inputs.relax_button.RelaxButton`): the way out of a
+hold the robot cannot clear by itself.
 """
 
 from typing import NamedTuple
@@ -30,6 +35,7 @@ from vf_drake.inputs.force_sensor import ForceSensor
 from vf_drake.inputs.force_torque_lcm import AddLcmForceTorque
 from vf_drake.inputs.joystick import Joystick
 from vf_drake.inputs.master import AddLcmMaster, MasterRobot, SimulatedMasterDevice
+from vf_drake.inputs.relax_button import AddRelaxButton
 from vf_drake.inputs.surgeon import HandOnHandle, HandOnJoystick, HandOnMaster
 from vf_drake.kinematics import TaskFrame
 from vf_drake.lcm_bus import OpenLcm
@@ -40,7 +46,7 @@ class InputPorts(NamedTuple):
 
     user_input: object
     user_input_valid: object
-    relax: object = None  # a joystick's relax button; None for the other sources
+    relax: object = None  # the joystick's relax, or a Meshcat button; None without either
     user_input_fault: object = None  # why the input is invalid (a str); None if not said
 
 
@@ -54,7 +60,8 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
         plant: The controller's plant (kinematics of the sensor and command frames).
         task: The task (its command frame).
         robot_state: The robot's true [q; v] port.
-        meshcat: The Meshcat the joystick reads, or None.
+        meshcat: The Meshcat the joystick reads (and the relax button of the other sources
+            goes on), or None.
         seed: The trial's seed (unused: the sensor noise is a Drake RandomSource, seeded by
             the context's random generator).
 
@@ -63,6 +70,14 @@ def AddInputSource(builder, source, scenario, surgeon, plant, task, robot_state,
         ModelError: The force sensor's frame is not in the plant.
     """
     del seed  # the noise comes from Drake's RandomSource and the context's seed
+    ports = _AddSource(builder, source, scenario, surgeon, plant, task, robot_state, meshcat)
+    if ports.relax is None and meshcat is not None:
+        ports = ports._replace(relax=AddRelaxButton(builder, meshcat))
+    return ports
+
+
+def _AddSource(builder, source, scenario, surgeon, plant, task, robot_state, meshcat):
+    """The source's own systems, as :func:`AddInputSource` describes them."""
     if source not in INPUT_SOURCES:
         raise ScenarioError(
             f"field 'input.source': must be {format_choices(INPUT_SOURCES)}; got {source!r}"
