@@ -66,3 +66,71 @@ def brief_trial(path):
 def held_still(log, q):
     """Returns ``log`` with the robot held at ``q`` (n,): its q is ``q`` on every tick."""
     return dataclasses.replace(log, q=np.tile(q, (log.ticks, 1)))
+
+
+class ControllerAlone:
+    """A scenario's VirtualFixtureController in a Simulator of its own, its inputs fixed by
+    hand each tick: a robot that reads what the test says.
+
+    Args:
+        path: The scenario file.
+        **controller: Further VirtualFixtureController arguments (``step_from``, ...).
+    """
+
+    def __init__(self, path, **controller):
+        from pydrake.systems.analysis import Simulator
+
+        from vf_drake.controller import VirtualFixtureController
+        from vf_drake.diagram import ControlJointLimits
+
+        scenario = LoadScenario(path)
+        model = MakeControlModel(scenario)
+        task = MakeTask(
+            scenario.task,
+            TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon, model.diagram),
+        )
+        self.controller = VirtualFixtureController(
+            model.plant,
+            phases=task.phases(),
+            control_period=scenario.control_period,
+            joint_limits=ControlJointLimits(scenario, model.plant),
+            command_frame=task.command_frame(),
+            diagram=model.diagram,
+            **controller,
+        )
+        self.q0 = np.asarray(model.q0, dtype=float)
+        self.period = scenario.control_period
+        #: One rate-limited step of each joint (rad or m), shape (n,).
+        self.step = self.controller.problem.joint_limits.rate * self.period
+        self.simulator = Simulator(self.controller)
+        self.context = self.simulator.get_mutable_context()
+        self.ticks = 0
+
+    def Start(self, user_input, **ports) -> np.ndarray:
+        """Fixes the robot at q0, the user input and ``ports`` (name: value); initializes.
+        Returns the first command."""
+        self.Fix(robot_state=np.r_[self.q0, np.zeros(len(self.q0))], user_input=user_input)
+        self.Fix(**ports)
+        self.simulator.Initialize()
+        return self.Command()
+
+    def Fix(self, **ports) -> None:
+        """Fixes each input port ``name`` to ``value`` (a number or a vector)."""
+        for name, value in ports.items():
+            port = self.controller.GetInputPort(name)
+            port.FixValue(self.context, np.atleast_1d(np.asarray(value, dtype=float)))
+
+    def Tick(self, q=None, **ports):
+        """One tick with the robot reading ``q`` (if given) and ``ports`` fixed; returns (the
+        command, the status code, the status report)."""
+        if q is not None:
+            ports["robot_state"] = np.r_[q, np.zeros(len(q))]
+        self.Fix(**ports)
+        self.ticks += 1
+        self.simulator.AdvanceTo(self.ticks * self.period)
+        code = int(self.controller.GetOutputPort("status").Eval(self.context)[0])
+        report = self.controller.GetOutputPort("status_report").Eval(self.context)
+        return self.Command(), code, report
+
+    def Command(self) -> np.ndarray:
+        return self.controller.GetOutputPort("joint_position_command").Eval(self.context).copy()

@@ -18,7 +18,7 @@ INSIDE, BEYOND = 1e-3, 3e-3  # errors (m): within the capture, and beyond it
 def watch_and_flags(tip):
     pivot = StayOnPoint("pivot", tip, [0, 0, 0], tolerance=TOLERANCE, capture_distance=CAPTURE)
     free = FollowInput("free", tip)
-    watch = CaptureWatch([free, pivot], num_joints=3)
+    watch = CaptureWatch([free, pivot], num_joints=3, num_phases=2)
     return watch, watch.initial_flags()
 
 
@@ -75,7 +75,7 @@ def test_a_new_phase_and_an_unmeasured_tick_keep_apart(watch_and_flags):
 
 def test_a_fixture_with_an_infinite_capture_is_never_lost(tip):
     pivot = StayOnPoint("pivot", tip, [0, 0, 0], tolerance=TOLERANCE, capture_distance=math.inf)
-    watch = CaptureWatch([pivot], num_joints=3)
+    watch = CaptureWatch([pivot], num_joints=3, num_phases=1)
     flags = watch.initial_flags()
     watch.Check(np.array([INSIDE]), flags, 0, False, lambda: np.array([0.0]))
     assert watch.Check(np.array([1.0]), flags, 0, False, lambda: np.array([0.0])) is None
@@ -97,11 +97,13 @@ def test_a_command_that_left_the_capture_itself_is_no_robot_fault(watch_and_flag
     assert asked == [True]  # asked once, when the fixture first left
 
 
-def test_a_tick_without_a_phase_keeps_the_flags(watch_and_flags):
+@pytest.mark.parametrize("phase", [-1, 2, 7])
+def test_a_tick_without_a_phase_keeps_the_flags(watch_and_flags, phase):
     """A sequencer's non-finite phase (−1: the tick holds) had reset every flag, releasing a
-    lost fixture as one the user brings in."""
+    lost fixture as one the user brings in; and so had one past the last phase (a one-tick
+    glitch of phase 1 on a one-phase task let a sagging arm go 140 mm off, every tick OK)."""
     watch, flags = watch_and_flags
     _check(watch, flags, INSIDE)
     assert _check(watch, flags, BEYOND) is not None
-    assert _check(watch, flags, BEYOND, phase=-1) is None
+    assert _check(watch, flags, BEYOND, phase=phase) is None
     assert _check(watch, flags, BEYOND) is not None  # still lost

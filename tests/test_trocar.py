@@ -12,7 +12,7 @@ from vf_drake.safety import Status
 from vf_drake.scenario import LoadScenario
 from vf_drake.simulation import Kinematics, RunScenario
 
-from scenario_tasks import brief_trial, build_task, held_still
+from scenario_tasks import ControllerAlone, brief_trial, build_task, held_still
 
 TROCAR = "diagrams/trocar.yaml"
 
@@ -185,40 +185,12 @@ def test_stepping_from_the_command_ahead_of_a_robot_20_ms_behind_keeps_it_on_the
     """The arm's reading 20 ticks behind its command, the tip steered sideways at 30 mm/s. The
     step starts on the way from the reading to the command: clamped joint by joint toward the
     reading, the start had been off both, and the arm had gone 3.7 mm off its 0.1 mm port."""
-    from pydrake.systems.analysis import Simulator
-
-    from vf_drake.controller import VirtualFixtureController
-    from vf_drake.diagram import ControlJointLimits, MakeControlModel
-    from vf_drake.tasks import MakeTask, TaskContext
-
-    scenario = LoadScenario("diagrams/trocar.yaml")
-    model = MakeControlModel(scenario)
-    task = MakeTask(
-        scenario.task,
-        TaskContext(model.plant, model.q0, model.task_frames, scenario.surgeon, model.diagram),
-    )
-    controller = VirtualFixtureController(
-        model.plant,
-        phases=task.phases(),
-        control_period=scenario.control_period,
-        joint_limits=ControlJointLimits(scenario, model.plant),
-        command_frame=task.command_frame(),
-        diagram=model.diagram,
-        step_from="command",
-    )
-    simulator = Simulator(controller)
-    context = simulator.get_mutable_context()
-    n = len(model.q0)
-    state = controller.GetInputPort("robot_state")
-    state.FixValue(context, np.r_[model.q0, np.zeros(n)])
-    controller.GetInputPort("user_input").FixValue(context, [0, 0, 0, 0, 0.03, 0])
-    simulator.Initialize()
-    sent = [model.q0] * 21
+    arm = ControllerAlone("diagrams/trocar.yaml", step_from="command")
+    sent = [arm.Start([0, 0, 0, 0, 0.03, 0])] * 21
     worst = 0.0
-    for k in range(600):
-        state.FixValue(context, np.r_[sent[-21], np.zeros(n)])  # what the robot reached
-        simulator.AdvanceTo(k * scenario.control_period)
-        assert controller.GetOutputPort("status").Eval(context)[0] == Status.OK
-        sent.append(controller.GetOutputPort("joint_position_command").Eval(context).copy())
-        worst = max(worst, abs(controller.problem.Errors(sent[-21])[0][0]))
+    for _ in range(600):
+        command, code, _ = arm.Tick(sent[-21])  # what the robot reached
+        assert code == Status.OK
+        sent.append(command)
+        worst = max(worst, abs(arm.controller.problem.Errors(sent[-21])[0][0]))
     assert worst < 1e-4  # m: the robot's port error within its tolerance all along

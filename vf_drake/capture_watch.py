@@ -39,9 +39,10 @@ class CaptureWatch:
     tick).
     """
 
-    def __init__(self, fixtures, num_joints: int):
+    def __init__(self, fixtures, num_joints: int, num_phases: int):
         """``fixtures``: the problem's fixtures, in the order of its ``fixture_errors``; their
-        tolerances and capture distances as built."""
+        tolerances and capture distances as built. ``num_phases``: how many phases it has."""
+        self._num_phases = num_phases
         # Fixtures with no error of their own (an objective term, a speed cap) are never lost.
         self._watched = [
             (i, f, *f.capture_interval())
@@ -69,10 +70,11 @@ class CaptureWatch:
         called only when a captured fixture is first found beyond its capture. If the command
         was beyond it too, the step itself took the fixture out (its second-order term, at a
         long period), not the robot: the fixture is then one the user brings in, as it is
-        after the relax action (while ``relaxed`` nothing is lost). A phase < 0 (one the
-        sequencer does not have: the tick holds anyway) leaves the flags as they are.
+        after the relax action (while ``relaxed`` nothing is lost). A phase that is none of the
+        problem's (< 0, or past the last: the tick holds anyway) leaves the flags as they are:
+        one tick of a bad phase had cleared a lost fixture's flag, and the robot went on.
         """
-        if phase < 0:
+        if not 0 <= phase < self._num_phases:
             return None
         if flags[-1] != phase:  # a new phase (or the first tick): its fixtures start afresh
             flags[:] = NOT_CAPTURED

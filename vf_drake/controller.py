@@ -70,7 +70,9 @@ class VirtualFixtureController(LeafSystem):
         relax: Size 1; ≥ 0.5 while the user explicitly asks to relax the constraints (tolerances
             × ``safety.relax_scale``). Unconnected means never.
         phase: Size 1; the index of the active phase (from a
-            :class:`~vf_drake.sequencer.Sequencer`). Unconnected means phase 0.
+            :class:`~vf_drake.sequencer.Sequencer`). Unconnected means phase 0. A value that
+            is not exactly one of the indices (0.5, NaN, one past the last) holds
+            (``INPUT_INVALID``).
         robot_state_fault: Abstract str; why ``robot_state`` is not finite, from its source
             (e.g. :class:`~vf_drake.robot_lcm.LcmRobotStateReceiver`'s ``fault``: a joint
             missing, the state stale and for how long). A hold on a non-finite reading
@@ -241,9 +243,11 @@ class VirtualFixtureController(LeafSystem):
         self._joint_names = limits.names
         self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
         self._jump_rate_list = self._jump_rate.tolist()
-        self._resync = resync_steps * limits.rate * self.control_period  # (n,), rad or m
+        self._step = limits.rate * self.control_period  # (n,), rad or m: one rate-limited step
+        self._resync = resync_steps * self._step
         # Which fixtures have been within their capture in the current phase (FIXTURE_LOST).
-        self._capture = CaptureWatch(self.problem.fixtures, n)
+        self._num_phases = len(self.problem.phases)
+        self._capture = CaptureWatch(self.problem.fixtures, n, self._num_phases)
         self._watch_every = max(1, round(READING_WATCH_PERIOD / self.control_period))
         self._captured_state = self.DeclareDiscreteState(self._capture.initial_flags())
         self._warned_of_capture = False
@@ -331,13 +335,15 @@ class VirtualFixtureController(LeafSystem):
         clock[_LAST_TICK] = now
         reading = discrete.get_mutable_vector(self._reading_state)
         jump = self._Jump(q, now, reading, command[:n] + command[n:])
+        # The sum is the test: finite entries whose sum overflows (1e308 twice) are no reading.
+        q_finite = math.isfinite(sum(q.tolist()))
         start_q = q
-        if self.step_from == "command" and jump is None:
+        if self.step_from == "command" and jump is None and q_finite:
             # Where the last command sent the robot, but at most resync_steps rate-limited steps
-            # from the reading: ahead of a robot that lags or is blocked by no more than that,
-            # and never snapped back to it (a reversal of several steps in one tick). NaN stays
-            # NaN: the problem holds.
-            start_q = _Toward(q, command[:n] + command[n:], self._resync)
+            # from the reading: ahead of a robot that lags or is blocked by no more than that;
+            # brought back toward it a step a tick at most, never snapped back (a reversal of
+            # several steps in one tick). An unreadable q goes to the problem, which holds.
+            start_q = _Toward(q, command[:n] + command[n:], self._resync, self._step)
         result = self.problem.Solve(
             start_q,
             user,
@@ -349,7 +355,9 @@ class VirtualFixtureController(LeafSystem):
         report = result.report
         if jump is not None:
             report = jump
-        elif report.status is Status.NON_FINITE and not math.isfinite(float(q.sum())):
+        elif phase < 0 and report.status is Status.INPUT_INVALID:
+            report = self._PhaseReport(report, context)
+        elif report.status is Status.NON_FINITE and not q_finite:
             report = _Explained(report, self._state_fault_port, context)
         elif report.status is Status.INPUT_INVALID and not valid:
             report = _Explained(report, self._input_fault_port, context)
@@ -399,7 +407,7 @@ class VirtualFixtureController(LeafSystem):
                     jump is None
                     and report.status is not Status.STATE_OUT_OF_RANGE
                     and report.status is not Status.FIXTURE_LOST
-                    and np.all(np.isfinite(q))
+                    and q_finite
                 )
                 command[:n] = start_q if readable else command[:n] + command[n:]
             command[n:] = 0.0
@@ -420,11 +428,24 @@ class VirtualFixtureController(LeafSystem):
         status[2] = (time.perf_counter() - start) * 1e6
 
     def _phase(self, context) -> int:
-        """The active phase: 0 if the port is unconnected, −1 (a hold) if it is not finite."""
+        """The active phase: 0 if the port is unconnected; −1 (a hold) if its value is not one
+        of the phases' indices (NaN, 0.5, one past the last)."""
         if not self._phase_port.HasValue(context):
             return 0
-        value = self._phase_port.Eval(context)[0]
-        return round(value) if np.isfinite(value) else -1
+        value = float(self._phase_port.Eval(context)[0])
+        # An index exactly: a rounded 1.5 had run phase 2, and 0.4 phase 0, with every tick OK.
+        if value.is_integer() and 0 <= value < self._num_phases:
+            return int(value)
+        return -1
+
+    def _PhaseReport(self, report: TickReport, context) -> TickReport:
+        """The hold of a phase input that names no phase (``_phase`` −1), quoting it."""
+        value = float(self._phase_port.Eval(context)[0])
+        message = (
+            f"the phase input is {value:.6g}, not one of the task's phases (0 to "
+            f"{self._num_phases - 1}, an integer)"
+        )
+        return dataclasses.replace(report, message=message)
 
     def _Jump(self, q, now, reading, sent) -> TickReport | None:
         """A STATE_JUMP hold if a joint's reading moved faster than it can since the last
@@ -563,11 +584,18 @@ def _flag(port, context, *, default: bool) -> bool:
     return math.isfinite(value) and value >= 0.5
 
 
-def _Toward(q: np.ndarray, sent: np.ndarray, reach: np.ndarray) -> np.ndarray:
-    """``sent`` (rad, m; shape (n,)), or, if some joint lies farther than its ``reach`` from
-    the reading ``q``, the point on the way from ``q`` to ``sent`` as far along as every joint
-    allows: the robot's own way there. (Clamped joint by joint, a lagging arm's step had
-    started at a mix of the two, off a fixture both were on.) NaN in ``q`` gives NaN."""
+def _Toward(q: np.ndarray, sent: np.ndarray, reach: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Where a step starts, stepping from the command (rad, m; shape (n,)): ``sent``, or, if
+    some joint lies farther than its ``reach`` from the reading ``q``, the point on the way
+    from ``q`` to ``sent`` as far along as every joint allows (the robot's own way there) — or,
+    if that is more than one ``step`` of some joint from ``sent``, as far toward it from
+    ``sent`` as one step allows. (Clamped joint by joint, a lagging arm's step had started at a
+    mix of the two, off a fixture both were on; taken at once, a reading that had crept away
+    during a hold moved the command 37 steps in one tick.) NaN in ``q`` gives NaN."""
     lead = sent - q
     worst = float(np.max(np.abs(lead) / reach))
-    return sent if worst <= 1.0 else q + lead / worst
+    if worst <= 1.0:
+        return sent
+    target = q + lead / worst
+    back = float(np.max(np.abs(target - sent) / step))
+    return target if back <= 1.0 else sent + (target - sent) / back

@@ -333,7 +333,10 @@ class VirtualFixtureProblem:
             raise FixtureError(
                 f"the period must be from {MIN_PERIOD:g} to {MAX_PERIOD:g} s; got {period:g}"
             )
-        if not math.isfinite(float(q.sum())):
+        # The sum is the fast test; finite entries whose sum overflows (1e308 twice) are out of
+        # range, or, on joints without limits, too large to compute with.
+        q_sum_finite = math.isfinite(sum(q.tolist()))  # Python floats: no overflow warning
+        if not (q_sum_finite or np.all(np.isfinite(q))):
             return self._Held(
                 Status.NON_FINITE,
                 "the measured joint positions are not finite",
@@ -341,6 +344,12 @@ class VirtualFixtureProblem:
         overrun = self.joint_limits.overrun(q, self.safety.max_limit_overrun)
         if overrun is not None:
             return self._Held(Status.STATE_OUT_OF_RANGE, f"{overrun}: an encoder fault")
+        if not q_sum_finite:
+            return self._Held(
+                Status.NON_FINITE,
+                "the measured joint positions are too large to compute with (their sum "
+                "overflows): an encoder fault",
+            )
         kinematics = self._kinematics(q, phase)
         # Six Python floats: cheaper to test and to take norms of than a small array.
         user = V_user.tolist()
@@ -375,7 +384,7 @@ class VirtualFixtureProblem:
         """
         _check_phase_type(phase)
         q = checked_positions(q, self._n)
-        if not (0 <= phase < len(self.phases) and math.isfinite(float(q.sum()))):
+        if not (0 <= phase < len(self.phases) and math.isfinite(sum(q.tolist()))):
             return self._no_errors.copy(), np.full_like(self._no_goals, math.nan)
         kinematics = self._kinematics(q, phase)
         # A fixture's error is a function of the kinematics alone, whatever the input and period.

@@ -835,11 +835,11 @@ class FixtureProgram:
                 residual=residual,
                 solve_us=solve_us,
             )
-        status = Status.RELAXED if terms.tolerance_scale > 1.0 else Status.OK
+        relaxed = terms.tolerance_scale > 1.0
         return TickReport(
-            status,
+            Status.RELAXED if relaxed else Status.OK,
             (),
-            "",
+            _relaxed_message(terms.tolerance_scale) if relaxed else "",
             dq,
             residual,
             solve_us,
@@ -853,6 +853,14 @@ def _trace_det3(G) -> tuple[float, float]:
     # In Python floats: indexing a 3×3 array entry by entry costs more than the arithmetic.
     (a, b, c), (d, e, f), (g, h, i) = G.tolist()
     return a + e + i, a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def _relaxed_message(scale: float) -> str:
+    """A relaxed tick's message: the factor on the tolerances."""
+    return (
+        f"the user relaxes the fixtures: tolerances × {scale:g} (safety.relax_scale), speed "
+        "caps as they are"
+    )
 
 
 def _squares(x: np.ndarray) -> float:
