@@ -138,9 +138,10 @@ class VirtualFixtureController(LeafSystem):
     commanded motion and the robot follows it at full speed; where a joint's reading is more
     than ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind), the
     step starts on the way from the reading to it, as far along as every joint allows, so the
-    command runs at most that far ahead of the robot, on the robot's way, and is never snapped
-    back to it (snapped back, a robot 20 ms behind had been sent reversals of 4.7 steps in one
-    tick). A non-finite or jumping reading holds either way.
+    command runs at most about that far ahead of the robot, on the robot's way; it goes there
+    by at most one rate-limited step a tick, and is never snapped back (snapped back, a robot
+    20 ms behind had been sent reversals of 4.7 steps in one tick). A non-finite or jumping
+    reading holds either way.
     ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode (a
     run's metrics score the robot's instead: :func:`~vf_drake.simulation.RobotFixtureErrors`).
 
