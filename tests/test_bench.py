@@ -121,6 +121,9 @@ def test_the_tick_over_lcm_is_measured_against_a_driver_in_another_process(bench
             # One command a period, sent or withheld (a loaded machine may hold every tick).
             assert r["published"] + r["withheld"] >= r["ticks_run"] - 1
             assert 0 <= r["holds"] <= r["ticks_run"]
+            # The ticks that moved, apart from the held ones (cheaper: no step).
+            moved = r["moving_median_us"]
+            assert moved is None if r["holds"] >= r["ticks_run"] else moved > 0
             assert r["values"]["cone_revolutions"] >= 0
     assert "(b) over LCM" in bench[2] and "virtual_rcm (sleep)" in bench[2]
 
@@ -145,9 +148,13 @@ def test_peers_ratio_and_violation(bench):
     assert ours["holds"] == 0
     assert 0.0 <= ours["solver_call_share"] <= 1.0
     assert "drake_diffik" in peers
-    # Each peer is compared with ours on its own problem: DiffIK's has no ball, mink's has.
+    # Each peer is compared with ours on its own problem: DiffIK's has no ball; mink's is the
+    # same tangent polyhedron as ours_polyhedral's (the ratio had been against our exact ball),
+    # or, inscribed in the ball, ours with the ball held exactly.
     assert peers["drake_diffik"]["compared_with"] == "ours_free"
-    assert peers.get("mink", {"compared_with": "ours"})["compared_with"] == "ours"
+    if "mink" in peers:
+        assert peers["mink"]["compared_with"] == "ours_polyhedral"
+        assert peers["mink_inscribed"]["compared_with"] == "ours"
     for peer in peers.values():
         assert {"median_us", "ratio", "max_violation"} <= set(peer)
         _timed(peer)
@@ -167,11 +174,17 @@ def test_peers_ratio_and_violation(bench):
 
 def test_mink_peer_holds_the_same_polyhedron(bench):
     pytest.importorskip("mink")
-    mink = bench[1]["peers"]["mink"]
+    peers = bench[1]["peers"]
+    mink = peers["mink"]
     reach = circumradius(spread_sphere_facets(PEER_FACETS)) - 1
-    # It settles at the polyhedron's vertex, outside ε, up to daqp's tolerance.
+    # It settles at the polyhedron's vertex, outside ε, up to daqp's tolerance: the tangent
+    # polyhedron's reach, as ours_polyhedral's.
     assert mink["max_violation_ratio"] == pytest.approx(reach, abs=0.02)
     assert mink["holds"] == 0
+    # Inscribed, its vertices on the sphere: within about 1 % of ε (its linearisation).
+    inscribed = peers["mink_inscribed"]
+    assert inscribed["max_violation_ratio"] < 0.02
+    assert inscribed["holds"] == 0
 
 
 def test_machine_and_targets(bench):
@@ -194,6 +207,11 @@ def test_machine_and_targets(bench):
     assert rcm["met"] == (rcm["value"] <= 100.0)
     worst = min(t["real_time_factor"] for t in results["ticks"].values())
     assert math.isclose(targets["real_time_factor_min"]["value"], worst)
+    # The mink target: ours holding the ball exactly, against mink holding it as it can.
+    if "mink_inscribed" in results["peers"]:
+        ratio = targets["mink_ratio"]
+        assert ratio["value"] == results["peers"]["mink_inscribed"]["ratio"]
+        assert "like for like, both on the tangent polyhedron: " in ratio["detail"]
 
 
 def test_prints_the_table_like_the_paper(bench):

@@ -90,10 +90,14 @@ def _LoopStats(run, warmup_ticks: int, wall: float) -> dict:
     log = run.logs[0]
     tick_us = log.status[:, 2]
     ran = np.flatnonzero(tick_us > 0)
-    timed = TimingStats(tick_us[ran[warmup_ticks:]] if len(ran) > warmup_ticks else tick_us[ran])
+    kept = ran[warmup_ticks:] if len(ran) > warmup_ticks else ran
+    timed = TimingStats(tick_us[kept])
+    # A held tick skips the step (cheaper): the median of the ticks that moved, apart.
+    moving = kept[log.status[kept, 0] <= 1]
     robot = run.simulations[0].hardware
     return {
         "median_us": timed["median_us"],
+        "moving_median_us": TimingStats(tick_us[moving])["median_us"],
         "p99_us": timed["p99_us"],
         "ticks": timed["samples"],  # after the warm-up
         "ticks_run": len(ran),

@@ -19,13 +19,22 @@ solve, checks) and the largest distance beyond ε the tip reaches.
   leaves the ball freely.
 * ``mink``: ``solve_ik`` with a FrameTask, the same 32-facet polyhedral ball as a Limit, and
   joint position and velocity limits (:mod:`vf_drake.bench.mink`), on an MJCF export of the
-  same plant. Skipped with a message when mink is not installed (extra ``bench``).
+  same plant. Skipped with a message when mink is not installed (extra ``bench``). Its facets
+  are tangent to the sphere, as ``ours_polyhedral``'s: both let the tip out to the
+  polyhedron's vertices, circumradius · ε (1.13 ε at 32 facets) — the polyhedron's reach, not
+  either method's fault.
+* ``mink_inscribed``: the same, with the polyhedron shrunk by its circumradius so that its
+  vertices lie on the sphere: mink's own way of holding the ball, within its linearisation.
 
 Directions: the polyhedron's farthest vertices (where tangent facets let a frame furthest out)
 and directions spread over the sphere. The methods take turns, direction by direction, so that
 the machine's load falls on all alike. Each peer's ratio is ours/peer of the median tick time,
-against ours on that peer's problem (:data:`EQUIVALENT`): ``ours_free`` for DiffIK, ``ours``
-(the bound held exactly) for mink.
+against ours on that peer's problem (:data:`EQUIVALENT`): ``ours_free`` for DiffIK,
+``ours_polyhedral`` for mink (the same rows, like for like), ``ours`` (the ball held exactly)
+for mink with the inscribed polyhedron (both holding the ball).
+
+Most of each push's ticks sit on the bound (the tip reaches it in about ten ticks of its 300):
+the ratios describe that regime, where a fixture does its work.
 """
 
 import time
@@ -40,7 +49,7 @@ from pydrake.multibody.inverse_kinematics import (
 from vf_drake.bench.setup import PERIOD, BallFixtures, BenchRobot, TimingStats
 from vf_drake.errors import VfDrakeError
 from vf_drake.fixtures.follow_input import FollowInput
-from vf_drake.polyhedra import spread_sphere_facets
+from vf_drake.polyhedra import circumradius, spread_sphere_facets
 from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.simulation import Kinematics
 
@@ -48,8 +57,10 @@ from vf_drake.simulation import Kinematics
 PEER_FACETS = 32
 #: The user's push speed (m/s).
 PUSH_SPEED = 0.01
-#: Which of our methods solves each peer's problem: DiffIK has no bound, mink holds the ball.
-EQUIVALENT = {"drake_diffik": "ours_free", "mink": "ours"}
+#: Which of our methods solves each peer's problem: DiffIK has no bound; mink holds the same
+#: tangent polyhedron as ``ours_polyhedral``, or one inscribed in the ball, which ours holds
+#: exactly.
+EQUIVALENT = {"drake_diffik": "ours_free", "mink": "ours_polyhedral", "mink_inscribed": "ours"}
 #: Our methods, each reported apart from the peers.
 OURS = ("ours", "ours_polyhedral", "ours_free")
 
@@ -116,6 +127,9 @@ def MeasurePeers(
         progress(f"  peers: skipping mink: {skipped['mink']}")
     else:
         methods["mink"] = MinkStep(robot, facets, tolerance, PERIOD)
+        # Vertices on the sphere: the polyhedron inside the ball.
+        inscribed = tolerance / circumradius(facets)
+        methods["mink_inscribed"] = MinkStep(robot, facets, inscribed, PERIOD)
 
     # Interleaved — every method's loop for one direction, then the next direction — so that
     # a change in the machine's load falls on all methods alike.

@@ -28,6 +28,7 @@ _PEER_LABELS = {
     "ours_free": "vf_drake, no ball",
     "drake_diffik": "Drake DoDifferentialInverseKinematics (no ball)",
     "mink": "mink solve_ik (daqp), polyhedral ball",
+    "mink_inscribed": "mink solve_ik (daqp), polyhedral ball inscribed",
 }
 #: How the ratio column names the method of ours a peer is compared with.
 _SHORT = {"ours": "exact", "ours_polyhedral": "poly", "ours_free": "free"}
@@ -71,33 +72,46 @@ def Targets(results: dict) -> dict:
         measured.get(slowest), REAL_TIME_FACTOR_MIN, "≥", detail
     )
 
-    exact = {
-        row["constraints"]: row["median_us"]
-        for row in results.get("solve_table", [])
-        if row["representation"] == "exact" and row["solver"] == "clarabel"
-    }
-    growth = exact[256] / exact[8] if 8 in exact and 256 in exact else None
+    growth = _Growth(results, "exact")
+    polyhedral = _Growth(results, "polyhedral")
     targets["exact_growth_8_to_256"] = _target(
         growth,
         EXACT_GROWTH_LIMIT,
         "≤",
-        "exact Clarabel median at 256 over at 8 (the cone is the same problem at every k)",
+        "exact Clarabel median at 256 over at 8: one 4-row cone for any facet count, so 1 by "
+        "construction (the polyhedral ball's own growth: "
+        + ("-" if polyhedral is None else f"{polyhedral:.2f}")
+        + ")",
     )
 
-    mink = results.get("peers", {}).get("mink")
+    peers = results.get("peers", {})
+    mink = peers.get("mink_inscribed")
     ours = results.get("ours", {})
     held = ours.get("max_violation") is not None and ours["max_violation"] <= EXACT_VIOLATION_LIMIT
+    tangent = peers.get("mink")
     ratio = _target(
         mink["ratio"] if mink else None,
         MINK_RATIO_LIMIT,
         "≤",
-        f"ours beyond ε: {_um(ours.get('max_violation'))} µm; mink: "
-        f"{_um(mink['max_violation']) if mink else '-'} µm",
+        "ours with the exact ball over mink with the polyhedron inscribed in it; beyond ε: ours "
+        f"{_um(ours.get('max_violation'))} µm, mink {_um(mink['max_violation']) if mink else '-'}"
+        " µm; like for like, both on the tangent polyhedron: "
+        + ("-" if tangent is None else f"{tangent['ratio']:.2f}"),
     )
     if ratio["met"] is not None:
         ratio["met"] = ratio["met"] and held
     targets["mink_ratio"] = ratio
     return targets
+
+
+def _Growth(results: dict, representation: str) -> float | None:
+    """The Clarabel median at 256 constraints over that at 8, for ``representation``."""
+    medians = {
+        row["constraints"]: row["median_us"]
+        for row in results.get("solve_table", [])
+        if row["representation"] == representation and row["solver"] == "clarabel"
+    }
+    return medians[256] / medians[8] if 8 in medians and 256 in medians else None
 
 
 def FormatReport(results: dict) -> str:
@@ -241,7 +255,8 @@ def _FormatLcmLoop(loops: dict) -> str:
                 continue
             values = ", ".join(f"{k} {v:.3g}" for k, v in r["values"].items())
             lines.append(
-                f"  {label:<26} median {_fmt(r['median_us'])} µs, p99 {_fmt(r['p99_us'])} µs "
+                f"  {label:<26} median {_fmt(r['median_us'])} µs (of the ticks that moved "
+                f"{_fmt(r.get('moving_median_us'))}), p99 {_fmt(r['p99_us'])} µs "
                 f"over {r['ticks']} ticks; holds {r['holds']}; commands sent {r['published']}, "
                 f"withheld {r['withheld']}" + (f"; {values}" if values else "")
             )
@@ -269,8 +284,9 @@ def _FormatPeers(results: dict) -> str:
         f"(c) Peers on the equivalent problem: the tool tip pushed out of a "
         f"{problem['tolerance_m'] * 1e3:g} mm ball at {problem['push_speed_m_per_s'] * 1e3:g} "
         f"mm/s, {len(problem['directions'])} directions × {problem['ticks_per_direction']} "
-        f"ticks; polyhedral balls have {problem['facets']} facets; each peer's ratio is against "
-        "ours on its problem (free: no ball; exact: the ball held exactly):",
+        f"ticks; polyhedral balls have {problem['facets']} facets, tangent to the sphere (its "
+        "vertices outside it) or inscribed; each peer's ratio is against ours on its problem "
+        "(free: no ball; poly: the same tangent polyhedron; exact: the ball held exactly):",
         header,
         "-" * len(header),
     ]
