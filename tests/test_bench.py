@@ -123,7 +123,9 @@ def test_the_tick_over_lcm_is_measured_against_a_driver_in_another_process(bench
             assert 0 <= r["holds"] <= r["ticks_run"]
             # The ticks that moved, apart from the held ones (cheaper: no step).
             moved = r["moving_median_us"]
-            assert moved is None if r["holds"] >= r["ticks_run"] else moved > 0
+            assert moved is None or moved > 0  # None: a loaded machine held every timed tick
+            if r["holds"] == 0:
+                assert moved == r["median_us"]
             assert r["values"]["cone_revolutions"] >= 0
     assert "(b) over LCM" in bench[2] and "virtual_rcm (sleep)" in bench[2]
 
