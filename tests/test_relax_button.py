@@ -68,3 +68,24 @@ def test_a_hold_the_robot_cannot_clear_ends_with_a_click(meshcat):
     simulator.AdvanceTo(0.75)
     assert status.Eval(controller_context)[0] == Status.RELAXED  # a tick that moves
     assert np.max(np.abs(command.Eval(controller_context) - held)) > 1e-4  # rad: it moves
+
+
+def test_clicks_after_the_button_is_added_again_count_from_its_reset(meshcat):
+    """``AddButton`` of an existing name resets its count (a second Diagram on one Meshcat):
+    the count went below the one last read, and two clicks after it had toggled once."""
+    button = RelaxButton(meshcat)
+    simulator = Simulator(button)
+    context = simulator.get_mutable_context()
+    relax = button.GetOutputPort("relax")
+    simulator.Initialize()
+    for _ in range(3):  # on, off, on
+        click(meshcat)
+        simulator.AdvanceTo(context.get_time() + POLL_PERIOD)
+    assert relax.Eval(context)[0] == 1.0
+    meshcat.AddButton(RELAX_BUTTON)  # its count back to 0
+    click(meshcat, 2)
+    simulator.AdvanceTo(context.get_time() + POLL_PERIOD)
+    assert relax.Eval(context)[0] == 1.0  # two clicks: as it was
+    click(meshcat)
+    simulator.AdvanceTo(context.get_time() + POLL_PERIOD)
+    assert relax.Eval(context)[0] == 0.0

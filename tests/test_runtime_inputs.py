@@ -52,28 +52,57 @@ def test_a_phase_input_that_names_no_phase_holds_and_quotes_it(phase):
     assert code == Status.OK
 
 
-def test_stepping_from_the_command_a_reading_that_crept_off_in_a_hold_is_rejoined_a_step_a_tick():
+def test_stepping_from_the_command_a_reading_that_crept_off_in_a_hold_holds_until_it_is_back():
     """While the input is invalid the robot stays where it was sent, but the tool roll's
     reading creeps away at 2 rate-limited steps a tick (under the jump check's 3). On resume
     the step's start had gone to within resync_steps of that reading at once: the command
-    moved 37 steps in one tick, every tick OK. It now moves a step a tick toward it, the
-    step's own on top."""
+    moved 37 steps in one tick, every tick OK. A reading farther than resync_steps and a step
+    from the command now holds where the robot was sent, until it is back."""
     arm = ControllerAlone(TROCAR, step_from="command")
     sent = arm.Start(STEER)
     roll = len(sent) - 1
-    drift = 0.0
-    worst = 0.0
-    for k in range(1, 61):
+    codes = []
+    for k in range(1, 71):
         held = 10 <= k < 30
-        if held:
-            drift += 2 * arm.step[roll]
+        drift = 2 * arm.step[roll] * (min(k, 30) - 9 if k >= 10 else 0)
+        if k >= 50:
+            drift = 0.0  # the encoder reads true again
         reading = sent.copy()
         reading[roll] += drift  # the robot is where it was sent; its reading is not
         command, code, report = arm.Tick(reading, user_input_valid=0.0 if held else 1.0)
-        assert code == (Status.INPUT_INVALID if held else Status.OK), report.message
-        worst = max(worst, float(np.max(np.abs(command - sent) / arm.step)))
+        if code == Status.STATE_JUMP:
+            assert "['joint_7']" in report.message, report.message
+        assert np.max(np.abs(command - sent) / arm.step) <= 1.0 + 1e-9  # one step a tick
+        codes.append(code)
         sent = command
-    assert worst <= 2.0 + 1e-9  # steps a tick: one to rejoin, one of the step itself
+    # Holding from the tick the reading passed 3 + 1 steps until it came back, then moving.
+    assert codes[10] == Status.INPUT_INVALID and codes[11] == Status.STATE_JUMP
+    assert set(codes[11:49]) == {Status.STATE_JUMP}
+    assert set(codes[49:]) == {Status.OK}
+
+
+def test_stepping_from_the_command_a_reading_offset_from_the_robot_never_leads_it_away():
+    """An encoder offset on the tool roll, grown to 10 rate-limited steps: the reading stays that
+    far from where the robot is sent. Rejoined a step a tick, the command had followed it away at
+    full speed (300 steps in 0.3 s, every tick OK); rejoined at once, it had jumped several
+    steps and then held. It now holds where it was sent, and says why."""
+    arm = ControllerAlone(TROCAR, step_from="command")
+    start = arm.Start([0] * 6)
+    roll = len(start) - 1
+    sent = start
+    for k in range(300):
+        reading = sent.copy()
+        reading[roll] += 2 * min(k, 5) * arm.step[roll]  # under the jump check's 3 a tick
+        sent, code, report = arm.Tick(reading)
+        assert code == (Status.OK if k < 3 else Status.STATE_JUMP), report.message
+    # At most the one step a start within resync_steps of the reading took before it strayed.
+    assert np.max(np.abs(sent - start) / arm.step) <= 1.0 + 1e-9
+    (first,) = arm.controller.first_reports(arm.context)
+    assert first["message"].startswith(
+        "the reading of ['joint_7'] is farther from where the robot was sent than resync_steps "
+        "allow (joint_7 "
+    ), first["message"]
+    assert "has not come back to where the robot was sent since it strayed" in report.message
 
 
 def test_a_relaxed_tick_says_so():
@@ -82,3 +111,28 @@ def test_a_relaxed_tick_says_so():
     _, code, report = arm.Tick(sent)
     assert code == Status.RELAXED
     assert report.message.startswith("the user relaxes the fixtures: tolerances × 10 ")
+
+
+def test_stepping_from_the_command_relaxing_releases_a_lost_fixture():
+    """The arm's reading lags 2.9 steps of joint 1 behind its commands (within resync_steps):
+    the port 2.37 mm off, beyond its capture, and held as lost. Relaxing releases it, as
+    stepping from the reading does; the watch had re-captured it from the command's errors
+    (on the port) while relaxed, and lost it again 7 ticks after the release."""
+    arm = ControllerAlone(TROCAR, step_from="command")
+    sent = arm.Start([0] * 6, relax=0.0)
+
+    def run(ticks, lag_steps, relax):
+        nonlocal sent
+        codes = []
+        for _ in range(ticks):
+            reading = sent.copy()
+            reading[0] += lag_steps * arm.step[0]
+            sent, code, _ = arm.Tick(reading, relax=relax)
+            codes.append(code)
+        return codes
+
+    assert set(run(10, 0.0, 0.0)) == {Status.OK}
+    assert run(30, 2.9, 0.0)[-1] == Status.FIXTURE_LOST
+    assert set(run(30, 2.9, 1.0)) == {Status.RELAXED}
+    # Released beyond its capture: a fixture the user brings in, as at the start.
+    assert set(run(40, 2.9, 0.0)) == {Status.OK}

@@ -108,7 +108,7 @@ def _Loaded(path):
             SINUS,
             "surgeon.tremor_band_hz[1]=14",
             "FIELD names an item of the list 'surgeon.tremor_band_hz', and a list is set "
-            "whole: write all its items (e.g. --set 'surgeon.tremor_band_hz=[8, 12]')",
+            "whole: write all its items (e.g. --set 'surgeon.tremor_band_hz=[8.0, 12.0]')",
         ),
         (
             SINUS,

@@ -58,9 +58,18 @@ class CaptureWatch:
         flags[-1] = np.nan
         return flags
 
-    def AnyLost(self, flags: np.ndarray) -> bool:
-        """Whether a fixture of ``flags`` (as :meth:`Check` keeps them) is lost."""
-        return LOST in flags.tolist()[:-1]
+    def NeedsReading(self, errors: np.ndarray, flags: np.ndarray, phase: int) -> bool:
+        """Whether :meth:`Check` must see the robot's own errors this tick, not ``errors`` (the
+        command's, stepping from the command; shape (F,), NaN for fixtures not in ``phase``):
+        a new phase, or a fixture of this phase not captured (not yet, or lost). Whether a
+        fixture is within its capture is the robot's to say: judged on the command's errors,
+        a fixture the user brought in (or released by relaxing) was captured while the robot
+        lagged beyond it, and then lost on the next reading of the robot."""
+        marks = flags.tolist()
+        if marks[-1] != phase:
+            return True
+        values = errors.tolist()
+        return any(marks[i] != CAPTURED and values[i] == values[i] for i, *_ in self._watched)
 
     def Check(self, errors: np.ndarray, flags: np.ndarray, phase: int, relaxed: bool, sent):
         """Updates ``flags`` (in place) from this tick's ``errors`` (SI, shape (F,), NaN where

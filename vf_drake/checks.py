@@ -77,6 +77,13 @@ def _vector_rule(size: int) -> str:
     return f"must be {size} finite numbers of magnitude ≤ {MAX_SETTING:g}"
 
 
+def sum_is_finite(x: np.ndarray) -> bool:
+    """Whether the entries of ``x`` sum to a finite number: the per-tick test of a reading. A
+    NaN or ±inf fails it, and so do finite entries whose sum overflows (two joints at 1e308);
+    Python floats overflow without numpy's warning."""
+    return math.isfinite(sum(x.tolist()))
+
+
 def real_array(value) -> np.ndarray:
     """``value`` as a float array (any shape).
 

@@ -9,7 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vf_drake.capture_watch import CaptureWatch
-from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive
+from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive, sum_is_finite
 from vf_drake.errors import FixtureError
 from vf_drake.problem import VirtualFixtureProblem
 from vf_drake.safety import FirstReports, Status, TickReport
@@ -30,11 +30,17 @@ STEP_FROM = ("measured", "command")
 # clock, the wall time minus the diagram time at the first tick (NaN: none yet).
 _LATCH, _LAST_TICK, _SCHEDULE = 0, 1, 2
 
+# The reading state's distrust flag: trusted, since a jump (or a non-finite reading), or since
+# the reading strayed from where the robot was sent (stepping from the command).
+_TRUSTED, _JUMPED, _STRAYED = 0.0, 1.0, 2.0
+
 #: Stepping from the command, how often (s) the capture watch also reads the robot's own
-#: errors (a pass of the kinematics, about 40 µs; every tick while a fixture is lost): within
-#: ``resync_steps`` of the command the step's start is the command, and a robot that lags
-#: there off a fixture is not seen from it. The lag is bounded by that reach, so a check every
-#: few ticks finds it as surely as one every tick.
+#: errors (a pass of the kinematics and the rows: 35 µs on the trocar task, 120 µs with the
+#: sinus task's clearance queries; every tick while a fixture in the phase is not captured):
+#: within ``resync_steps`` of the command the step's start is the command, and a robot that
+#: lags there off a fixture is not seen from it. A reading farther than that (and a step) holds
+#: (``STATE_JUMP``), so the lag is bounded, and a check every few ticks finds it as surely as
+#: one every tick.
 READING_WATCH_PERIOD = 0.01
 
 
@@ -127,7 +133,8 @@ class VirtualFixtureController(LeafSystem):
     last sent, so a robot that comes back (a push ends, the servo catches up) moves on.
     Stepping from the command (below), the step's start is the command and not the robot: the
     watch then also checks the reading's own errors, every :data:`READING_WATCH_PERIOD` s and
-    every tick while a fixture is lost, so a servo that lags off a fixture holds too.
+    every tick while a fixture of the phase is not captured (not yet, or lost), so a servo that
+    lags off a fixture holds too, and relaxing releases it as in the other mode.
 
     Where each step starts (``step_from``): the paper's controller solves at the measured q and
     commands q + Δq, which is exact for a robot that reaches each command within the period (a
@@ -138,10 +145,14 @@ class VirtualFixtureController(LeafSystem):
     commanded motion and the robot follows it at full speed; where a joint's reading is more
     than ``resync_steps`` rate-limited steps from it (the robot blocked, or far behind), the
     step starts on the way from the reading to it, as far along as every joint allows, so the
-    command runs at most about that far ahead of the robot, on the robot's way; it goes there
-    by at most one rate-limited step a tick, and is never snapped back (snapped back, a robot
-    20 ms behind had been sent reversals of 4.7 steps in one tick). A non-finite or jumping
-    reading holds either way.
+    command runs at most that far ahead of the robot, on the robot's way, and is never snapped
+    back to it (snapped back, a robot 20 ms behind had been sent reversals of 4.7 steps in one
+    tick). A reading farther than ``resync_steps`` and one step from the command (a servo that
+    does not follow, an encoder offset, a reading that crept during a hold) holds
+    (``STATE_JUMP``) where the robot was sent until they agree within ``resync_steps``: rejoined
+    at once, such a reading had moved the command 37 steps in one tick, and followed a step a
+    tick, a reading offset from the robot had led the command away at full speed. A non-finite
+    or jumping reading holds either way.
     ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode (a
     run's metrics score the robot's instead: :func:`~vf_drake.simulation.RobotFixtureErrors`).
 
@@ -244,8 +255,10 @@ class VirtualFixtureController(LeafSystem):
         self._joint_names = limits.names
         self._jump_rate = self.problem.safety.max_joint_jump_factor * limits.rate
         self._jump_rate_list = self._jump_rate.tolist()
-        self._step = limits.rate * self.control_period  # (n,), rad or m: one rate-limited step
-        self._resync = resync_steps * self._step
+        step = limits.rate * self.control_period  # (n,), rad or m: one rate-limited step
+        self._resync = resync_steps * step
+        # Farther from where the robot was sent than the step's start may be, and its step.
+        self._stray_list = (self._resync + step).tolist()
         # Which fixtures have been within their capture in the current phase (FIXTURE_LOST).
         self._num_phases = len(self.problem.phases)
         self._capture = CaptureWatch(self.problem.fixtures, n, self._num_phases)
@@ -335,16 +348,15 @@ class VirtualFixtureController(LeafSystem):
         overdue = behind > allowed  # behind the wall clock's schedule: a stall's catch-up
         clock[_LAST_TICK] = now
         reading = discrete.get_mutable_vector(self._reading_state)
-        jump = self._Jump(q, now, reading, command[:n] + command[n:])
-        # The sum is the test: finite entries whose sum overflows (1e308 twice) are no reading.
-        q_finite = math.isfinite(sum(q.tolist()))
+        q_finite = sum_is_finite(q)  # finite entries whose sum overflows are no reading either
+        jump = self._Jump(q, q_finite, now, reading, command[:n] + command[n:])
         start_q = q
         if self.step_from == "command" and jump is None and q_finite:
             # Where the last command sent the robot, but at most resync_steps rate-limited steps
-            # from the reading: ahead of a robot that lags or is blocked by no more than that;
-            # brought back toward it a step a tick at most, never snapped back (a reversal of
-            # several steps in one tick). An unreadable q goes to the problem, which holds.
-            start_q = _Toward(q, command[:n] + command[n:], self._resync, self._step)
+            # from the reading: ahead of a robot that lags or is blocked by no more than that,
+            # and never snapped back to it (a reversal of several steps in one tick): a reading
+            # farther held in _Jump. An unreadable q goes to the problem, which holds.
+            start_q = _Toward(q, command[:n] + command[n:], self._resync)
         result = self.problem.Solve(
             start_q,
             user,
@@ -381,7 +393,7 @@ class VirtualFixtureController(LeafSystem):
         watched = result.fixture_errors
         if start_q is not q and (
             round(now / self.control_period) % self._watch_every == 0
-            or self._capture.AnyLost(captured)
+            or self._capture.NeedsReading(watched, captured, phase)
         ):
             watched = self.problem.Errors(q, phase=phase)[0]  # the robot's, not the command's
         lost = self._capture.Check(
@@ -448,14 +460,18 @@ class VirtualFixtureController(LeafSystem):
         )
         return dataclasses.replace(report, message=message)
 
-    def _Jump(self, q, now, reading, sent) -> TickReport | None:
+    def _Jump(self, q, q_finite: bool, now, reading, sent) -> TickReport | None:
         """A STATE_JUMP hold if a joint's reading moved faster than it can since the last
         trusted one — and, after such a jump, until a reading agrees with ``sent`` (where the
         last command sent the robot, which the hold keeps it at) within ``resync_steps``
         rate-limited steps: a faulty value that persists is never trusted, and a robot truly
         knocked away resumes once the servo has brought it back.
 
-        A non-finite reading (held as NON_FINITE by the problem) is distrusted the same way.
+        A non-finite reading (held as NON_FINITE by the problem) is distrusted the same way,
+        and, stepping from the command, a reading farther from ``sent`` than ``resync_steps``
+        and one step: the robot does not follow the commands (or its reading is off), and a
+        step started on its way would follow the reading.
+        ``q_finite`` says whether q's sum is finite (:func:`~vf_drake.checks.sum_is_finite`).
         ``reading`` holds the last trusted finite reading, its time and the distrust flag; it is
         updated here.
         """
@@ -465,41 +481,56 @@ class VirtualFixtureController(LeafSystem):
         if self.problem.safety.max_joint_jump_factor <= 0.0:
             return None
         previous = reading.get_mutable_value()
-        if not math.isfinite(sum(reading_q)):
+        if not q_finite:
             # NaN and ±inf: the problem holds (NON_FINITE). The next finite reading must agree
             # with where the robot was sent: over a long outage anything is within rate × time.
-            previous[n + 1] = 1.0
+            previous[n + 1] = _JUMPED
             return None
         before = previous.tolist()
-        if before[n + 1]:  # distrusted since a jump: trusted again once it agrees with `sent`
+        if before[n + 1]:  # distrusted: trusted again once it agrees with `sent`
             if np.all(np.abs(q - sent) <= self._resync):
-                previous[:n], previous[n], previous[n + 1] = q, now, 0.0
+                previous[:n], previous[n], previous[n + 1] = q, now, _TRUSTED
                 return None
-            return self._JumpReport(q, sent, now - before[n], since_jump=True)
+            return self._JumpReport(q, sent, now - before[n], since=before[n + 1])
         elapsed = max(now - before[n], self.control_period)
         if before[n] >= 0.0 and not all(
             abs(a - b) <= rate * elapsed
             for a, b, rate in zip(reading_q, before, self._jump_rate_list)
         ):
-            previous[n + 1] = 1.0  # keep the last trusted reading and its time
-            return self._JumpReport(q, np.asarray(before[:n]), elapsed, since_jump=False)
+            previous[n + 1] = _JUMPED  # keep the last trusted reading and its time
+            return self._JumpReport(q, np.asarray(before[:n]), elapsed)
         previous[:n] = q
         previous[n] = now
+        if self.step_from == "command" and not all(
+            abs(a - b) <= far for a, b, far in zip(reading_q, sent.tolist(), self._stray_list)
+        ):
+            previous[n + 1] = _STRAYED
+            return self._JumpReport(q, sent, 0.0, since=_STRAYED)
         return None
 
-    def _JumpReport(self, q, reference, elapsed: float, *, since_jump: bool) -> TickReport:
-        """The STATE_JUMP report of a reading ``q`` that disagrees with ``reference`` (the
-        last trusted reading, ``elapsed`` s before; or, ``since_jump``, where the robot was
-        sent)."""
+    def _JumpReport(self, q, reference, elapsed: float, *, since=_TRUSTED) -> TickReport:
+        """The STATE_JUMP report of a reading ``q`` that disagrees with ``reference``: the
+        last trusted reading, ``elapsed`` s before; or, distrusted ``since`` a jump or a stray
+        ``elapsed`` s ago (0: now), where the robot was sent."""
         moved = np.abs(q - reference)
-        allowed = self._resync if since_jump else self._jump_rate * elapsed
+        allowed = self._jump_rate * elapsed if since == _TRUSTED else self._resync
         jumped = np.flatnonzero(moved > allowed)
         worst = jumped[np.argmax(moved[jumped] / self.problem.joint_limits.rate[jumped])]
         names = [self._joint_names[i] for i in jumped]
-        if since_jump:
+        steps = moved[worst] / (self.problem.joint_limits.rate[worst] * self.control_period)
+        if since == _STRAYED and elapsed == 0.0:
+            why = (
+                f"the reading of {names} is farther from where the robot was sent than "
+                f"resync_steps allow ({self._joint_names[worst]} {moved[worst]:.3g} away, "
+                f"{steps:.3g} rate-limited steps): the robot does not follow the commands (a "
+                "servo too soft or blocked, an encoder offset, a reading that crept during a "
+                "hold); holding where it was sent until they agree"
+            )
+        elif since != _TRUSTED:
+            cause = "jumped" if since == _JUMPED else "strayed from it"
             why = (
                 f"the reading of {names} has not come back to where the robot was sent since "
-                f"it jumped {elapsed * 1e3:.3g} ms ago ({self._joint_names[worst]} "
+                f"it {cause} {elapsed * 1e3:.3g} ms ago ({self._joint_names[worst]} "
                 f"{moved[worst]:.3g} away): holding there until they agree"
             )
         else:
@@ -585,18 +616,13 @@ def _flag(port, context, *, default: bool) -> bool:
     return math.isfinite(value) and value >= 0.5
 
 
-def _Toward(q: np.ndarray, sent: np.ndarray, reach: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """Where a step starts, stepping from the command (rad, m; shape (n,)): ``sent``, or, if
-    some joint lies farther than its ``reach`` from the reading ``q``, the point on the way
-    from ``q`` to ``sent`` as far along as every joint allows (the robot's own way there) — or,
-    if that is more than one ``step`` of some joint from ``sent``, as far toward it from
-    ``sent`` as one step allows. (Clamped joint by joint, a lagging arm's step had started at a
-    mix of the two, off a fixture both were on; taken at once, a reading that had crept away
-    during a hold moved the command 37 steps in one tick.) NaN in ``q`` gives NaN."""
+def _Toward(q: np.ndarray, sent: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """``sent`` (rad, m; shape (n,)), or, if some joint lies farther than its ``reach`` from
+    the reading ``q``, the point on the way from ``q`` to ``sent`` as far along as every joint
+    allows: the robot's own way there. (Clamped joint by joint, a lagging arm's step had
+    started at a mix of the two, off a fixture both were on.) A reading that passed
+    :meth:`VirtualFixtureController._Jump` is within ``reach`` and a step of ``sent``: the
+    point is then within a step of ``sent``. NaN in ``q`` gives NaN."""
     lead = sent - q
     worst = float(np.max(np.abs(lead) / reach))
-    if worst <= 1.0:
-        return sent
-    target = q + lead / worst
-    back = float(np.max(np.abs(target - sent) / step))
-    return target if back <= 1.0 else sent + (target - sent) / back
+    return sent if worst <= 1.0 else q + lead / worst

@@ -17,7 +17,7 @@ from numbers import Real
 
 import numpy as np
 
-from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive, real_array
+from vf_drake.checks import MAX_PERIOD, MIN_PERIOD, finite_positive, real_array, sum_is_finite
 from vf_drake.errors import FixtureError, format_choices
 from vf_drake.fixtures.base import Fixture
 from vf_drake.fixtures.joint_limits import JointLimits
@@ -335,7 +335,7 @@ class VirtualFixtureProblem:
             )
         # The sum is the fast test; finite entries whose sum overflows (1e308 twice) are out of
         # range, or, on joints without limits, too large to compute with.
-        q_sum_finite = math.isfinite(sum(q.tolist()))  # Python floats: no overflow warning
+        q_sum_finite = sum_is_finite(q)
         if not (q_sum_finite or np.all(np.isfinite(q))):
             return self._Held(
                 Status.NON_FINITE,
@@ -384,7 +384,7 @@ class VirtualFixtureProblem:
         """
         _check_phase_type(phase)
         q = checked_positions(q, self._n)
-        if not (0 <= phase < len(self.phases) and math.isfinite(sum(q.tolist()))):
+        if not (0 <= phase < len(self.phases) and sum_is_finite(q)):
             return self._no_errors.copy(), np.full_like(self._no_goals, math.nan)
         kinematics = self._kinematics(q, phase)
         # A fixture's error is a function of the kinematics alone, whatever the input and period.

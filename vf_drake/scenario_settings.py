@@ -87,8 +87,10 @@ def _Field(node, parts: list[str]):
 
 def _ListExample(items) -> str:
     """How a list like ``items`` is written whole: its own numbers, or the shape of its items."""
+    if items and all(isinstance(v, bool) for v in items):
+        return "[" + ", ".join("true" if v else "false" for v in items) + "]"
     if items and all(isinstance(v, (int, float)) for v in items):
-        return "[" + ", ".join(f"{v:g}" for v in items) + "]"
+        return "[" + ", ".join(repr(v) for v in items) + "]"
     if items and all(isinstance(v, str) for v in items):
         return "[" + ", ".join(items) + "]"
     if items and all(isinstance(v, (list, tuple)) for v in items):

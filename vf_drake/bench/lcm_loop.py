@@ -32,8 +32,9 @@ FIRST_STATE_TIMEOUT = 30.0
 def MeasureLcmLoop(paths, *, duration: float, warmup_ticks: int, progress=print) -> dict:
     """Runs each scenario of ``paths`` whose name is in :data:`LCM_LOOP_SCENARIOS` against its
     driver, once with each pacing of :data:`~vf_drake.pacing.PACINGS`; returns ``{name:
-    {pacing: {"median_us", "p99_us", "ticks", "ticks_run", "holds", "published", "withheld",
-    "simulated_s", "wall_s", "values", "errors"}}}`` (or ``{pacing: {"error": msg}}``)."""
+    {pacing: {"median_us", "moving_median_us" (of the ticks that moved), "p99_us", "ticks",
+    "ticks_run", "holds", "published", "withheld", "simulated_s", "wall_s", "values",
+    "errors"}}}`` (or ``{pacing: {"error": msg}}``)."""
     results = {}
     for path in paths:
         name = Path(path).stem

@@ -16,13 +16,12 @@ from vf_drake.checks import finite_positive
 from vf_drake.errors import ScenarioError
 from vf_drake.geometry import twist
 from vf_drake.inputs.config import JoystickConfig
+from vf_drake.inputs.meshcat_buttons import PAUSE_BUTTON, RELAX_BUTTON, Toggled
 
 #: The six simulated or slider axes, in the order of the ``deflection`` port.
 AXIS_NAMES = ("wx", "wy", "wz", "vx", "vy", "vz")
 #: The Meshcat controls of the slider fallback.
 SLIDER_PREFIX = "joystick "
-PAUSE_BUTTON = "Pause / resume"
-RELAX_BUTTON = "Relax constraints"
 
 # Discrete state layout.
 _DEFLECTION = slice(0, 6)
@@ -148,14 +147,13 @@ class Joystick(LeafSystem):
             x[_PAUSED] = 1.0 - x[_PAUSED]
         x[_PAUSE_HELD] = 1.0 if pause_held else 0.0
         if meshcat is not None:
-            clicks = meshcat.GetButtonClicks(PAUSE_BUTTON)
-            if clicks != x[_PAUSE_CLICKS]:
-                x[_PAUSED] = 1.0 - x[_PAUSED]
-                x[_PAUSE_CLICKS] = clicks
-            clicks = meshcat.GetButtonClicks(RELAX_BUTTON)
-            if clicks != x[_RELAX_CLICKS]:
-                x[_RELAX_TOGGLED] = 1.0 - x[_RELAX_TOGGLED]
-                x[_RELAX_CLICKS] = clicks
+            for button, toggled, counted in (
+                (PAUSE_BUTTON, _PAUSED, _PAUSE_CLICKS),
+                (RELAX_BUTTON, _RELAX_TOGGLED, _RELAX_CLICKS),
+            ):
+                clicks = meshcat.GetButtonClicks(button)
+                x[toggled] = float(Toggled(x[toggled] > 0.5, clicks, int(x[counted])))
+                x[counted] = clicks
         x[_RELAX] = 1.0 if (relax_held or x[_RELAX_TOGGLED] > 0.5) else 0.0
         x[_LOST] = 1.0 if lost else 0.0
         x[_DEFLECTION] = apply_dead_zone(axes, c.dead_zone)

@@ -7,7 +7,7 @@ steady sag) then has no way out but a restart. With Meshcat this button is that 
 
 from pydrake.systems.framework import LeafSystem
 
-from vf_drake.inputs.joystick import RELAX_BUTTON
+from vf_drake.inputs.meshcat_buttons import RELAX_BUTTON, Toggled
 
 #: How often the button's clicks are read (s): a person cannot click twice within it.
 POLL_PERIOD = 0.01
@@ -49,14 +49,15 @@ class RelaxButton(LeafSystem):
 
     def _Poll(self, context, discrete_state):
         clicks = self._Clicks()
-        new = clicks - context.get_discrete_state(self._clicks).get_value()[0]
-        if new % 2:  # each click toggles
-            relaxed = context.get_discrete_state(self._relaxed).get_value()[0]
-            discrete_state.get_mutable_value(self._relaxed)[0] = 1.0 - relaxed
+        counted = int(context.get_discrete_state(self._clicks).get_value()[0])
+        relaxed = context.get_discrete_state(self._relaxed).get_value()[0] > 0.5
+        discrete_state.get_mutable_value(self._relaxed)[0] = float(
+            Toggled(relaxed, clicks, counted)
+        )
         discrete_state.get_mutable_value(self._clicks)[0] = clicks
 
-    def _Clicks(self) -> float:
-        return float(self._meshcat.GetButtonClicks(RELAX_BUTTON))
+    def _Clicks(self) -> int:
+        return self._meshcat.GetButtonClicks(RELAX_BUTTON)
 
 
 def AddRelaxButton(builder, meshcat):
