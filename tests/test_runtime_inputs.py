@@ -81,6 +81,65 @@ def test_stepping_from_the_command_a_reading_that_crept_off_in_a_hold_holds_unti
     assert set(codes[49:]) == {Status.OK}
 
 
+@pytest.mark.parametrize("speed", [0.03, 0.1])
+def test_stepping_from_the_command_a_robot_20_ms_behind_moves_on_through_a_reversal(speed):
+    """The arm reads its commands 20 ticks late, the tip steered sideways at up to the input's
+    0.1 m/s and back. Such a robot lies on the path it was sent: a first version of the hold
+    for readings off the command held it on 278 of 600 ticks at 0.1 m/s, and on reversing."""
+    arm = ControllerAlone(TROCAR, step_from="command")
+    sent = [arm.Start([0, 0, 0, 0, speed, 0])] * 21
+    codes = []
+    for k in range(600):
+        user = [0, 0, 0, 0, speed if k < 300 else -speed, 0]  # and back
+        command, code, report = arm.Tick(sent[-21], user_input=user)
+        assert np.max(np.abs(command - sent[-1]) / arm.step) <= 3.0 + 1e-9  # steps a tick
+        codes.append(code)
+        sent.append(command)
+    assert set(codes) == {Status.OK}, report.message
+
+
+def test_stepping_from_the_command_a_servo_of_40_ms_moves_on_through_a_reversal():
+    """The arm behind a critically damped servo (time constant 40 ms, every joint), steered at
+    0.1 m/s and back: its reading cuts the path's corner, and stays near it."""
+    arm = ControllerAlone(TROCAR, step_from="command")
+    x = arm.Start([0, 0, 0, 0, 0.1, 0])
+    v = np.zeros_like(x)
+    w, h = 1.0 / 0.04, arm.period
+    codes = []
+    for k in range(600):
+        user = [0, 0, 0, 0, 0.1 if k < 300 else -0.1, 0]
+        command, code, report = arm.Tick(x, user_input=user)
+        codes.append(code)
+        v = v + h * (w * w * (command - x) - 2 * w * v)
+        x = x + h * v
+    assert set(codes) == {Status.OK}, report.message
+
+
+def test_with_the_jump_check_off_a_reading_that_crept_in_a_hold_still_holds():
+    """``safety.max_joint_jump_factor: 0`` (for encoder noise) had turned the hold for a
+    reading off the robot's path off too: the command moved 37 steps in one tick."""
+    from vf_drake.safety import SafetyLimits
+
+    arm = ControllerAlone(
+        TROCAR, step_from="command", safety=SafetyLimits(max_joint_jump_factor=0.0)
+    )
+    sent = arm.Start(STEER)
+    roll = len(sent) - 1
+    worst = 0.0
+    codes = []
+    for k in range(1, 41):
+        held = 10 <= k < 30
+        drift = 2 * arm.step[roll] * (min(k, 30) - 9 if k >= 10 else 0)
+        reading = sent.copy()
+        reading[roll] += drift
+        command, code, _ = arm.Tick(reading, user_input_valid=0.0 if held else 1.0)
+        worst = max(worst, float(np.max(np.abs(command - sent) / arm.step)))
+        codes.append(code)
+        sent = command
+    assert worst <= 1.0 + 1e-9
+    assert set(codes[30:]) == {Status.STATE_JUMP}
+
+
 def test_stepping_from_the_command_a_reading_offset_from_the_robot_never_leads_it_away():
     """An encoder offset on the tool roll, grown to 10 rate-limited steps: the reading stays that
     far from where the robot is sent. Rejoined a step a tick, the command had followed it away at
@@ -99,8 +158,8 @@ def test_stepping_from_the_command_a_reading_offset_from_the_robot_never_leads_i
     assert np.max(np.abs(sent - start) / arm.step) <= 1.0 + 1e-9
     (first,) = arm.controller.first_reports(arm.context)
     assert first["message"].startswith(
-        "the reading of ['joint_7'] is farther from where the robot was sent than resync_steps "
-        "allow (joint_7 "
+        "the reading of ['joint_7'] is farther from where the robot was sent, and from its path "
+        "over the last 50 ms, than resync_steps allow (joint_7 "
     ), first["message"]
     assert "has not come back to where the robot was sent since it strayed" in report.message
 

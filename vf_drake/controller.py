@@ -34,13 +34,19 @@ _LATCH, _LAST_TICK, _SCHEDULE = 0, 1, 2
 # the reading strayed from where the robot was sent (stepping from the command).
 _TRUSTED, _JUMPED, _STRAYED = 0.0, 1.0, 2.0
 
+#: Stepping from the command, how far back (s) the positions sent are kept: a reading within
+#: ``resync_steps`` and a step of one of them is a robot that lags along its path; farther
+#: from all of them, the robot does not follow (an encoder offset, a reading that crept during
+#: a hold), and the tick holds (``STATE_JUMP``).
+COMMAND_HISTORY = 0.05
+
 #: Stepping from the command, how often (s) the capture watch also reads the robot's own
-#: errors (a pass of the kinematics and the rows: 35 µs on the trocar task, 120 µs with the
+#: errors (a pass of the kinematics and the rows: 35–50 µs on the trocar task, 120 µs with the
 #: sinus task's clearance queries; every tick while a fixture in the phase is not captured):
 #: within ``resync_steps`` of the command the step's start is the command, and a robot that
-#: lags there off a fixture is not seen from it. A reading farther than that (and a step) holds
-#: (``STATE_JUMP``), so the lag is bounded, and a check every few ticks finds it as surely as
-#: one every tick.
+#: lags there off a fixture is not seen from it. The robot is within ``resync_steps`` and a
+#: step of a position sent in the last :data:`COMMAND_HISTORY` s, or the tick holds, so a
+#: check every few ticks finds it as surely as one every tick.
 READING_WATCH_PERIOD = 0.01
 
 
@@ -147,12 +153,12 @@ class VirtualFixtureController(LeafSystem):
     step starts on the way from the reading to it, as far along as every joint allows, so the
     command runs at most that far ahead of the robot, on the robot's way, and is never snapped
     back to it (snapped back, a robot 20 ms behind had been sent reversals of 4.7 steps in one
-    tick). A reading farther than ``resync_steps`` and one step from the command (a servo that
-    does not follow, an encoder offset, a reading that crept during a hold) holds
-    (``STATE_JUMP``) where the robot was sent until they agree within ``resync_steps``: rejoined
-    at once, such a reading had moved the command 37 steps in one tick, and followed a step a
-    tick, a reading offset from the robot had led the command away at full speed. A non-finite
-    or jumping reading holds either way.
+    tick). A robot that lags is found along the path it was sent: a reading farther than
+    ``resync_steps`` and one step from every position sent in the last
+    :data:`COMMAND_HISTORY` s (an encoder offset, a reading that crept during a hold, a servo
+    that does not follow) holds (``STATE_JUMP``) where the robot was sent until they agree
+    within ``resync_steps`` — followed, such a reading had moved the command 37 steps in one
+    tick, or led it away at full speed. A non-finite or jumping reading holds either way.
     ``fixture_errors`` are those at the step's start: the commanded motion's, in that mode (a
     run's metrics score the robot's instead: :func:`~vf_drake.simulation.RobotFixtureErrors`).
 
@@ -257,8 +263,13 @@ class VirtualFixtureController(LeafSystem):
         self._jump_rate_list = self._jump_rate.tolist()
         step = limits.rate * self.control_period  # (n,), rad or m: one rate-limited step
         self._resync = resync_steps * step
-        # Farther from where the robot was sent than the step's start may be, and its step.
-        self._stray_list = (self._resync + step).tolist()
+        # Stepping from the command: how near a position sent the reading must lie, and the
+        # positions sent in the last COMMAND_HISTORY s (a ring, its next slot last).
+        self._near = self._resync + step
+        self._history_state = None
+        if step_from == "command":
+            self._history_len = max(1, math.ceil(COMMAND_HISTORY / self.control_period - 1e-9))
+            self._history_state = self.DeclareDiscreteState(self._history_len * n + 1)
         # Which fixtures have been within their capture in the current phase (FIXTURE_LOST).
         self._num_phases = len(self.problem.phases)
         self._capture = CaptureWatch(self.problem.fixtures, n, self._num_phases)
@@ -311,6 +322,10 @@ class VirtualFixtureController(LeafSystem):
         state.get_mutable_discrete_state(self._captured_state).set_value(
             self._capture.initial_flags()
         )
+        if self._history_state is not None:
+            state.get_mutable_discrete_state(self._history_state).set_value(
+                np.r_[np.tile(q, self._history_len), 0.0]
+            )
         # The errors at the start, measured without a step, so that the first logged sample
         # (published before the first tick) is the robot's and not a placeholder.
         self.problem.Reset()
@@ -349,7 +364,10 @@ class VirtualFixtureController(LeafSystem):
         clock[_LAST_TICK] = now
         reading = discrete.get_mutable_vector(self._reading_state)
         q_finite = sum_is_finite(q)  # finite entries whose sum overflows are no reading either
-        jump = self._Jump(q, q_finite, now, reading, command[:n] + command[n:])
+        history = None
+        if self._history_state is not None:
+            history = discrete.get_mutable_vector(self._history_state).get_mutable_value()
+        jump = self._Jump(q, q_finite, now, reading, command[:n] + command[n:], history)
         start_q = q
         if self.step_from == "command" and jump is None and q_finite:
             # Where the last command sent the robot, but at most resync_steps rate-limited steps
@@ -425,6 +443,10 @@ class VirtualFixtureController(LeafSystem):
                 command[:n] = start_q if readable else command[:n] + command[n:]
             command[n:] = 0.0
             clock[_LATCH] = 1.0
+        if history is not None:  # the position sent, into the ring
+            slot = int(history[-1])
+            history[slot * n : (slot + 1) * n] = command[:n] + command[n:]
+            history[-1] = (slot + 1) % self._history_len
         discrete.get_mutable_vector(self._errors_state).SetFromVector(result.fixture_errors)
         if result.goal_errors.size:  # else the goals state is a placeholder no port reads
             discrete.get_mutable_vector(self._goals_state).SetFromVector(result.goal_errors)
@@ -460,7 +482,7 @@ class VirtualFixtureController(LeafSystem):
         )
         return dataclasses.replace(report, message=message)
 
-    def _Jump(self, q, q_finite: bool, now, reading, sent) -> TickReport | None:
+    def _Jump(self, q, q_finite: bool, now, reading, sent, history) -> TickReport | None:
         """A STATE_JUMP hold if a joint's reading moved faster than it can since the last
         trusted one — and, after such a jump, until a reading agrees with ``sent`` (where the
         last command sent the robot, which the hold keeps it at) within ``resync_steps``
@@ -468,17 +490,17 @@ class VirtualFixtureController(LeafSystem):
         knocked away resumes once the servo has brought it back.
 
         A non-finite reading (held as NON_FINITE by the problem) is distrusted the same way,
-        and, stepping from the command, a reading farther from ``sent`` than ``resync_steps``
-        and one step: the robot does not follow the commands (or its reading is off), and a
-        step started on its way would follow the reading.
+        and, stepping from the command (``history``: the positions sent in the last
+        :data:`COMMAND_HISTORY` s, a ring), a reading farther than ``resync_steps`` and a step
+        from ``sent`` and from every one of them: it is not a robot that lags along its path.
         ``q_finite`` says whether q's sum is finite (:func:`~vf_drake.checks.sum_is_finite`).
         ``reading`` holds the last trusted finite reading, its time and the distrust flag; it is
-        updated here.
+        updated here. With ``safety.max_joint_jump_factor`` 0 only the jump itself is not
+        checked.
         """
         n = self._n
-        # Python floats: seven joints are cheaper to compare one by one than as small arrays.
-        reading_q = q.tolist()
-        if self.problem.safety.max_joint_jump_factor <= 0.0:
+        checks_jumps = self.problem.safety.max_joint_jump_factor > 0.0
+        if history is None and not checks_jumps:
             return None
         previous = reading.get_mutable_value()
         if not q_finite:
@@ -492,20 +514,26 @@ class VirtualFixtureController(LeafSystem):
                 previous[:n], previous[n], previous[n + 1] = q, now, _TRUSTED
                 return None
             return self._JumpReport(q, sent, now - before[n], since=before[n + 1])
+        # Python floats: seven joints are cheaper to compare one by one than as small arrays.
+        reading_q = q.tolist()
         elapsed = max(now - before[n], self.control_period)
-        if before[n] >= 0.0 and not all(
-            abs(a - b) <= rate * elapsed
-            for a, b, rate in zip(reading_q, before, self._jump_rate_list)
+        if (
+            checks_jumps
+            and before[n] >= 0.0
+            and not all(
+                abs(a - b) <= rate * elapsed
+                for a, b, rate in zip(reading_q, before, self._jump_rate_list)
+            )
         ):
             previous[n + 1] = _JUMPED  # keep the last trusted reading and its time
             return self._JumpReport(q, np.asarray(before[:n]), elapsed)
         previous[:n] = q
         previous[n] = now
-        if self.step_from == "command" and not all(
-            abs(a - b) <= far for a, b, far in zip(reading_q, sent.tolist(), self._stray_list)
-        ):
-            previous[n + 1] = _STRAYED
-            return self._JumpReport(q, sent, 0.0, since=_STRAYED)
+        if history is not None and not np.all(np.abs(q - sent) <= self._near):
+            sent_before = history[:-1].reshape(self._history_len, n)
+            if not np.any(np.all(np.abs(sent_before - q) <= self._near, axis=1)):
+                previous[n + 1] = _STRAYED
+                return self._JumpReport(q, sent, 0.0, since=_STRAYED)
         return None
 
     def _JumpReport(self, q, reference, elapsed: float, *, since=_TRUSTED) -> TickReport:
@@ -520,11 +548,12 @@ class VirtualFixtureController(LeafSystem):
         steps = moved[worst] / (self.problem.joint_limits.rate[worst] * self.control_period)
         if since == _STRAYED and elapsed == 0.0:
             why = (
-                f"the reading of {names} is farther from where the robot was sent than "
-                f"resync_steps allow ({self._joint_names[worst]} {moved[worst]:.3g} away, "
-                f"{steps:.3g} rate-limited steps): the robot does not follow the commands (a "
-                "servo too soft or blocked, an encoder offset, a reading that crept during a "
-                "hold); holding where it was sent until they agree"
+                f"the reading of {names} is farther from where the robot was sent, and from "
+                f"its path over the last {COMMAND_HISTORY * 1e3:g} ms, than resync_steps "
+                f"allow ({self._joint_names[worst]} {moved[worst]:.3g} away, {steps:.3g} "
+                "rate-limited steps): the robot does not follow the commands (an encoder "
+                "offset, a reading that crept during a hold, a servo too soft); holding where "
+                "it was sent until they agree"
             )
         elif since != _TRUSTED:
             cause = "jumped" if since == _JUMPED else "strayed from it"
@@ -620,9 +649,7 @@ def _Toward(q: np.ndarray, sent: np.ndarray, reach: np.ndarray) -> np.ndarray:
     """``sent`` (rad, m; shape (n,)), or, if some joint lies farther than its ``reach`` from
     the reading ``q``, the point on the way from ``q`` to ``sent`` as far along as every joint
     allows: the robot's own way there. (Clamped joint by joint, a lagging arm's step had
-    started at a mix of the two, off a fixture both were on.) A reading that passed
-    :meth:`VirtualFixtureController._Jump` is within ``reach`` and a step of ``sent``: the
-    point is then within a step of ``sent``. NaN in ``q`` gives NaN."""
+    started at a mix of the two, off a fixture both were on.) NaN in ``q`` gives NaN."""
     lead = sent - q
     worst = float(np.max(np.abs(lead) / reach))
     return sent if worst <= 1.0 else q + lead / worst

@@ -86,8 +86,9 @@ class SafetyLimits:
         max_joint_jump_factor: Hold if a joint's measured position changed by more than this
             multiple of its rate limit × the time since the previous tick: no joint moves that
             fast, so the reading is a spike. 3 by default; 0 disables the check (e.g. for
-            encoder noise larger than q̇_max h). A step that persists is trusted after one
-            held tick: the check catches spikes, not a slipped encoder.
+            encoder noise larger than q̇_max h). After a jump the readings stay distrusted
+            until one agrees with where the robot was sent (within the controller's
+            ``resync_steps``): a spike that persists is never stepped from.
         max_limit_overrun: Hold if a joint reads beyond its position limits by more than this
             fraction of its range (upper − lower; a joint without finite limits is not
             checked): a dynamic plant overshoots a limit by a little, while a reading of 10 m
