@@ -195,3 +195,13 @@ def test_stepping_from_the_command_relaxing_releases_a_lost_fixture():
     assert set(run(30, 2.9, 1.0)) == {Status.RELAXED}
     # Released beyond its capture: a fixture the user brings in, as at the start.
     assert set(run(40, 2.9, 0.0)) == {Status.OK}
+
+
+def test_where_the_step_starts_is_fixed_at_construction():
+    """Stepping from the command keeps the positions sent (the check of a reading off the
+    robot's path), declared when the controller is built: switching the attribute afterwards
+    would have stepped from the command without it."""
+    arm = ControllerAlone(TROCAR)
+    assert arm.controller.step_from == "measured"
+    with pytest.raises(AttributeError):
+        arm.controller.step_from = "command"

@@ -224,7 +224,7 @@ class VirtualFixtureController(LeafSystem):
             raise FixtureError(f"step_from must be 'measured' or 'command'; got {step_from!r}")
         finite_positive(resync_steps, "resync_steps")
         self.setpoint_lead = float(setpoint_lead)
-        self.step_from = step_from
+        self._step_from = step_from
         self.wall_clock = bool(wall_clock)
         self.problem = VirtualFixtureProblem(plant, fixtures, phases=phases, **problem_kwargs)
         self.control_period = float(control_period)
@@ -461,6 +461,12 @@ class VirtualFixtureController(LeafSystem):
         status[4] = float(report.solver_called)
         status[5] = float(report.bound_active)
         status[2] = (time.perf_counter() - start) * 1e6
+
+    @property
+    def step_from(self) -> str:
+        """Where each tick's step starts, as built: ``"measured"`` or ``"command"`` (read-only:
+        stepping from the command keeps state of its own, declared at construction)."""
+        return self._step_from
 
     def _phase(self, context) -> int:
         """The active phase: 0 if the port is unconnected; −1 (a hold) if its value is not one
